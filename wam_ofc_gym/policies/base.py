@@ -72,9 +72,15 @@ class ObsLayout:
 class PolicyBase:
     """Mixin giving a :class:`Policy` SB3's ``predict`` signature, so ``evaluate_policy`` can run it.
 
-    ``predict`` accepts one observation (obs_dim,) or a batch (n_envs, obs_dim) from a single-env
-    ``VecEnv``; an ``episode_start`` flag (or phase 0) triggers :meth:`reset` from the observation alone.
+    ``predict`` accepts one observation (obs_dim,) or a batch (1, obs_dim) from a single-env ``VecEnv``.
+    It calls :meth:`reset` (with ``info=None``) when ``episode_start`` is set, or at phase 0 unless the
+    policy was already reset on that very observation. Subclasses provide ``self.layout`` (an
+    :class:`ObsLayout`) and call :meth:`_mark_reset` at the end of their ``reset``.
     """
+
+    def _mark_reset(self, obs: np.ndarray) -> None:
+        """Remember the observation the policy was last reset on."""
+        self._reset_obs = np.array(obs, dtype=float, copy=True)
 
     def predict(self, observation, state=None, episode_start=None, deterministic: bool = True):
         """Return ``(actions, None)`` like an SB3 model; actions in N m."""
@@ -84,7 +90,10 @@ class PolicyBase:
         starts = np.zeros(len(rows), bool) if episode_start is None else np.asarray(episode_start, bool).reshape(-1)
         if len(rows) != 1:
             raise ValueError(f"{type(self).__name__}.predict drives one env at a time, got a batch of {len(rows)}")
-        if starts[0] or not getattr(self, "_has_reset", False):
-            self.reset(rows[0], None)
+        row = rows[0]
+        last = getattr(self, "_reset_obs", None)
+        at_start = self.layout.step_index(row) == 0 and (last is None or not np.array_equal(last, row))
+        if starts[0] or at_start or last is None:
+            self.reset(row, None)
         actions = self.act(rows[0])[None]
         return (actions if batched else actions[0]), None
