@@ -1,0 +1,144 @@
+"""The planner's internal model (wam_ofc_gym.dynamics): eqs. 4, 10, 11."""
+
+import mujoco
+import numpy as np
+import pytest
+
+from wam_ofc_gym.dynamics import MujocoDynamics
+from wam_ofc_gym.model import FRICTION_COULOMB, FRICTION_VISCOUS, gravity_compensation, load_model
+
+
+def numeric_jacobians(dyn, x, u, eps=1e-6):
+    """Centred finite differences of the model's own step (not MuJoCo's FD)."""
+    nx, nu = dyn.nx, dyn.nu
+    A = np.empty((nx, nx))
+    B = np.empty((nx, nu))
+    for i in range(nx):
+        e = np.zeros(nx)
+        e[i] = eps
+        A[:, i] = (dyn.step(x + e, u) - dyn.step(x - e, u)) / (2 * eps)
+    for i in range(nu):
+        e = np.zeros(nu)
+        e[i] = eps
+        B[:, i] = (dyn.step(x, u + e) - dyn.step(x, u - e)) / (2 * eps)
+    return A, B
+
+
+def random_state(rng, dyn, plant, speed):
+    q = rng.uniform(-1.0, 1.0, dyn.nq)
+    qd = rng.normal(size=dyn.nv) * speed
+    # torques inside the bounds: gravity compensation plus a little, clipped with a margin
+    u = np.clip(gravity_compensation(plant, q) + rng.normal(size=dyn.nu), 0.95 * dyn.u_min, 0.95 * dyn.u_max)
+    return np.concatenate([q, qd]), u
+
+
+@pytest.mark.parametrize("dof", [4, 7])
+@pytest.mark.parametrize("substeps", [1, 3])
+def test_linearize_matches_finite_differences_of_step(dof, substeps):
+    plant = load_model(dof)
+    dyn = MujocoDynamics(plant, substeps=substeps)
+    rng = np.random.default_rng(10 * dof + substeps)
+    # speeds 0 (exactly where arctan is steepest), 0.01 rad/s (~ 1/s: the curved part), 1 rad/s
+    for speed in (0.0, 0.01, 0.03, 1.0):
+        x, u = random_state(rng, dyn, plant, speed)
+        A, B = dyn.linearize(x[None], u[None])
+        An, Bn = numeric_jacobians(dyn, x, u)
+        # A is O(1) (identity + dt terms); the arctan term alone changes A by up to dt b_c 2 s / pi / I,
+        # so an error in it would show far above these tolerances
+        np.testing.assert_allclose(A[0], An, atol=2e-6 * max(1.0, np.abs(An).max()), rtol=0)
+        np.testing.assert_allclose(B[0], Bn, atol=1e-6 * np.abs(Bn).max(), rtol=0)
+
+
+def test_friction_correction_is_what_makes_A_right():
+    """Dropping the analytic arctan term (MuJoCo's FD alone) would be visibly wrong near q_dot = 0."""
+    plant = load_model(4)
+    dyn = MujocoDynamics(plant)
+    x = np.concatenate([plant.key_qpos[0] if plant.nkey else np.zeros(4), np.zeros(4)])
+    u = gravity_compensation(plant, x[:4])
+    A, B = dyn.linearize(x[None], u[None])
+    An, _ = numeric_jacobians(dyn, x, u)
+    correction = B[0] * dyn.coulomb_derivative(x[4:])
+    assert np.abs(correction).max() > 100 * np.abs(A[0] - An).max()
+    np.testing.assert_allclose(A[0], An, atol=1e-6)
+
+
+def test_step_is_eq_10_friction_on_the_plant_rigid_body():
+    """One step of the internal model = plant without frictionloss + explicit arctan Coulomb torque."""
+    plant = load_model(4)
+    dyn = MujocoDynamics(plant)
+    np.testing.assert_array_equal(dyn.viscous, FRICTION_VISCOUS[:4])
+    np.testing.assert_array_equal(dyn.coulomb, FRICTION_COULOMB[:4])
+    np.testing.assert_array_equal(dyn.model.body_mass[1:], plant.body_mass[1:6])
+    np.testing.assert_array_equal(dyn.model.dof_armature, plant.dof_armature)
+    ref = load_model(4, scene=False, friction=False)
+    ref.dof_damping[:] = FRICTION_VISCOUS[:4]
+    ref.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_CONSTRAINT)
+    d = mujoco.MjData(ref)
+    x = np.array([0.1, -0.5, 0.2, 1.5, 0.3, -0.2, 0.05, 0.0])
+    u = np.array([1.0, -20.0, 0.5, 3.0])
+    d.qpos[:], d.qvel[:], d.ctrl[:] = x[:4], x[4:], u
+    d.qfrc_applied[:] = -FRICTION_COULOMB[:4] * (2 / np.pi) * np.arctan(20.0 * x[4:])
+    mujoco.mj_step(ref, d)
+    np.testing.assert_allclose(dyn.step(x, u), np.concatenate([d.qpos, d.qvel]), rtol=0, atol=1e-15)
+    # the smooth Coulomb torque opposes motion and saturates at b_c
+    f = dyn.coulomb_force(np.array([10.0, -10.0, 0.0, 1e-3]))
+    assert f[0] < 0 < f[1] and f[2] == 0
+    np.testing.assert_allclose(np.abs(f[:2]), FRICTION_COULOMB[:2] * (2 / np.pi) * np.arctan(200.0))
+
+
+def test_rollout_and_closed_loop_agree_with_step():
+    plant = load_model(7)
+    dyn = MujocoDynamics(plant, substeps=2)
+    rng = np.random.default_rng(3)
+    x0 = np.concatenate([rng.uniform(-0.5, 0.5, 7), np.zeros(7)])
+    us = gravity_compensation(plant, x0[:7]) + rng.normal(size=(20, 7)) * 0.3
+    xs = dyn.rollout(x0, us)
+    assert xs.shape == (21, 14)
+    x = x0
+    for t in range(20):
+        x = dyn.step(x, us[t])
+        np.testing.assert_array_equal(xs[t + 1], x)
+    # with zero gains and alpha = 0 the closed loop replays us (inside the bounds)
+    K = rng.normal(size=(20, 7, 14))
+    xs2, us2 = dyn.rollout_closed_loop(x0, xs, us, K, np.ones((20, 7)), alpha=0.0)
+    np.testing.assert_array_equal(xs2, xs)
+    np.testing.assert_array_equal(us2, np.clip(us, dyn.u_min, dyn.u_max))
+
+
+def test_mismatched_models_and_bad_arguments():
+    plant = load_model(4)
+    heavy = MujocoDynamics(plant, mass_scale=1.2)
+    np.testing.assert_allclose(heavy.model.body_mass[1:], 1.2 * plant.body_mass[1:6])
+    np.testing.assert_allclose(heavy.model.body_inertia[1:], 1.2 * plant.body_inertia[1:6])
+    frictionless = MujocoDynamics(plant, friction=False)
+    assert not frictionless.viscous.any() and not frictionless.coulomb.any()
+    assert not frictionless.model.dof_damping.any()
+    x = np.concatenate([np.zeros(4), 0.5 * np.ones(4)])
+    u = np.zeros(4)
+    # friction decelerates the arm
+    assert np.all(MujocoDynamics(plant).step(x, u)[4:] < frictionless.step(x, u)[4:])
+    # env without plant friction -> internal model without friction
+    assert not MujocoDynamics(load_model(4, friction=False)).coulomb.any()
+    coarse = MujocoDynamics(plant, dt=0.01)
+    assert coarse.model.opt.timestep == 0.01 and coarse.step_dt == 0.01
+    for kwargs in ({"dt": 0.0}, {"substeps": 0}, {"substeps": 1.5}, {"mass_scale": -1.0}, {"coulomb_steepness": 0.0}):
+        with pytest.raises(ValueError):
+            MujocoDynamics(plant, **kwargs)
+    with pytest.raises(ValueError, match="x0"):
+        heavy.rollout(np.zeros(3), np.zeros((5, 4)))
+    with pytest.raises(ValueError, match="us"):
+        heavy.rollout(np.zeros(8), np.zeros((5, 3)))
+
+
+def test_control_outside_bounds_has_zero_B_column():
+    plant = load_model(4)
+    dyn = MujocoDynamics(plant)
+    x = np.zeros(8)
+    u = np.array([0.0, 2 * dyn.u_max[1], 0.0, 0.0])
+    _, B = dyn.linearize(x[None], u[None])
+    assert not B[0][:, 1].any() and np.abs(B[0][:, 0]).max() > 0
+    # at the bound the derivative is the one-sided (inward) one, = the torque derivative
+    u[1] = dyn.u_max[1]
+    _, Bb = dyn.linearize(x[None], u[None])
+    _, Bi = dyn.linearize(x[None], (u - [0, 1, 0, 0])[None])
+    np.testing.assert_allclose(Bb[0][:, 1], Bi[0][:, 1], rtol=1e-4)

@@ -1,0 +1,306 @@
+"""The planner's internal model of the WAM: eq. 11 with the smooth friction of eq. 10.
+
+The plant (the env) has true Coulomb friction (MuJoCo ``frictionloss``, with stiction), viscous friction
+B q_dot and hard joint stops. ILQG needs a differentiable model, so the planner uses the rigid-body
+dynamics of eq. 11 with the same rigid-body parameters (masses, inertias, armature) and the smooth friction
+of eq. 10,
+
+    b(q_dot) = b_c (2/pi) arctan(s q_dot) + B q_dot,        s = 20 (the paper's steepness),
+
+and no joint stops (the paper's model has none; the limits enter only through the cost, eqs. 13-14).
+That is the only default mismatch between planner and plant, the one the paper describes.
+
+Implementation: a robot-only copy of the model (``load_model(dof, scene=False, friction=False)``) with
+``dof_damping = B`` (MuJoCo's Euler integrator treats damping implicitly, as it does in the plant) and the
+arctan Coulomb term applied as ``qfrc_applied = -b_c (2/pi) arctan(s q_dot)``, recomputed before every
+``mj_step``. The class owns its ``MjData`` and never touches the env's.
+
+Discrete step (eq. 4): ``substeps`` MuJoCo steps of ``dt`` with the control held, so one planner step
+lasts ``dt * substeps`` seconds (``substeps = frame_skip`` matches one env step). State x = (q, q_dot)
+(nx = 2 nv; rad, rad/s), control u = joint torques (nu = nv; N m).
+
+Linearisation (A_k, B_k of eq. 4): ``mujoco.mjd_transitionFD`` (centred differences in C) per substep
+holds ``qfrc_applied`` fixed, so it sees the damping but not the arctan friction; because
+``qfrc_applied`` enters the dynamics exactly like the unit-gear motor force, the missing term is
+``A[:, nv:] += B @ diag(-db_c/dq_dot)``, added analytically. Substeps are chained:
+A = A_s ... A_1, B = sum_j (A_s ... A_{j+1}) B_j.
+"""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+
+from .model import load_model
+
+TWO_OVER_PI = 2.0 / np.pi
+
+
+class MujocoDynamics:
+    """Discrete-time internal model x_{k+1} = f(x_k, u_k) of the WAM (eqs. 4, 10, 11).
+
+    Args:
+        model: the plant's ``MjModel`` (the env's, scene or robot-only, 4 or 7 DoF). Its rigid-body
+            parameters (body masses, inertias, centres of mass, armature) and its friction parameters
+            (``dof_damping`` = B, ``dof_frictionloss`` = b_c) are copied; the model itself is not modified.
+        dt: integration step of one MuJoCo step, s (default: ``model.opt.timestep``).
+        substeps: MuJoCo steps per planner step (control held); the planner's step is ``dt * substeps``.
+        coulomb_steepness: s of eq. 10, s/rad (paper: 20).
+        mass_scale: factor on every body mass and inertia (a deliberately mismatched model for robustness
+            studies; the armature, a motor property, is not scaled). 1 = the plant's values.
+        friction: ``False`` drops the whole friction model b(q_dot) of eq. 10 (viscous and Coulomb).
+        joint_limits: keep MuJoCo's joint-limit constraints (hard stops) in the model. Default ``False``:
+            eq. 11 has none, and the stops make the dynamics non-smooth.
+        fd_eps: perturbation of the centred finite differences in :meth:`linearize`.
+
+    Attributes:
+        model, data: the model's own ``MjModel`` / ``MjData``.
+        nq, nv, nu, nx: sizes (nx = nq + nv).
+        viscous: (nv,) B, N m s/rad. coulomb: (nv,) b_c, N m (both zero with ``friction=False``).
+        step_dt: duration of one planner step, ``dt * substeps``, s.
+        u_min, u_max: (nu,) actuator torque bounds (``ctrlrange``), N m.
+    """
+
+    def __init__(
+        self,
+        model: mujoco.MjModel,
+        *,
+        dt: float | None = None,
+        substeps: int = 1,
+        coulomb_steepness: float = 20.0,
+        mass_scale: float = 1.0,
+        friction: bool = True,
+        joint_limits: bool = False,
+        fd_eps: float = 1e-6,
+    ):
+        if not isinstance(model, mujoco.MjModel):
+            raise ValueError(f"model must be a mujoco.MjModel, got {type(model).__name__}")
+        if model.nv not in (4, 7) or model.nq != model.nv or model.nu != model.nv:
+            raise ValueError(f"model must be a 4- or 7-DoF WAM (nq = nv = nu), got nq={model.nq} nv={model.nv} nu={model.nu}")
+        dt = float(model.opt.timestep) if dt is None else dt
+        if not (np.isfinite(dt) and dt > 0):
+            raise ValueError(f"dt must be > 0 s, got {dt!r}")
+        if not isinstance(substeps, (int, np.integer)) or isinstance(substeps, bool) or substeps < 1:
+            raise ValueError(f"substeps must be an integer >= 1, got {substeps!r}")
+        if not (np.isfinite(coulomb_steepness) and coulomb_steepness > 0):
+            raise ValueError(f"coulomb_steepness must be > 0 s/rad, got {coulomb_steepness!r}")
+        if not (np.isfinite(mass_scale) and mass_scale > 0):
+            raise ValueError(f"mass_scale must be > 0, got {mass_scale!r}")
+        if not (np.isfinite(fd_eps) and 0 < fd_eps < 1e-2):
+            raise ValueError(f"fd_eps must be in (0, 1e-2), got {fd_eps!r}")
+        dof = model.nv
+        gear_ok = np.allclose(model.actuator_gear[:, 0], 1.0) and np.allclose(model.actuator_gear[:, 1:], 0.0)
+        if not gear_ok or not np.array_equal(model.jnt_dofadr[model.actuator_trnid[:, 0]], np.arange(dof)):
+            raise ValueError("model's actuators must be unit-gear motors, actuator i on dof i (the WAM MJCF)")
+        m = load_model(dof, scene=False, armature=True, friction=False)
+        # rigid-body parameters of the plant, matched by name
+        for b in range(1, m.nbody):
+            name = m.body(b).name
+            src = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, name)
+            if src < 0:
+                raise ValueError(f"model has no body {name!r}: not a WAM model of this package")
+            m.body_mass[b] = model.body_mass[src] * mass_scale
+            m.body_inertia[b] = model.body_inertia[src] * mass_scale
+            m.body_ipos[b] = model.body_ipos[src]
+            m.body_iquat[b] = model.body_iquat[src]
+        viscous = np.zeros(dof)
+        coulomb = np.zeros(dof)
+        for j in range(m.njnt):
+            src = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, m.joint(j).name)
+            if src < 0:
+                raise ValueError(f"model has no joint {m.joint(j).name!r}: not a WAM model of this package")
+            sd, dd = model.jnt_dofadr[src], m.jnt_dofadr[j]
+            m.dof_armature[dd] = model.dof_armature[sd]
+            viscous[dd] = model.dof_damping[sd]
+            coulomb[dd] = model.dof_frictionloss[sd]
+        if not friction:
+            viscous[:] = 0.0
+            coulomb[:] = 0.0
+        m.dof_damping[:] = viscous
+        m.dof_frictionloss[:] = 0.0
+        m.actuator_ctrlrange[:] = model.actuator_ctrlrange
+        m.opt.timestep = dt
+        if not joint_limits:
+            m.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_CONSTRAINT)
+        self.model = m
+        self.data = mujoco.MjData(m)
+        mujoco.mj_setConst(m, self.data)
+        self.nq, self.nv, self.nu = m.nq, m.nv, m.nu
+        self.nx = self.nq + self.nv
+        self.dt = dt
+        self.substeps = int(substeps)
+        self.step_dt = dt * self.substeps
+        self.steepness = float(coulomb_steepness)
+        self.mass_scale = float(mass_scale)
+        self.friction = bool(friction)
+        self.joint_limits = bool(joint_limits)
+        self.viscous = viscous
+        self.coulomb = coulomb
+        self._has_coulomb = bool(np.any(coulomb))
+        self._c = TWO_OVER_PI * coulomb  # b_c (2/pi)
+        self.fd_eps = float(fd_eps)
+        self.u_min = m.actuator_ctrlrange[:, 0].copy()
+        self.u_max = m.actuator_ctrlrange[:, 1].copy()
+        self._Aj = np.zeros((self.nx, self.nx))
+        self._Bj = np.zeros((self.nx, self.nu))
+
+    # ------------------------------------------------------------------ eq. 10 (smooth Coulomb part)
+    def coulomb_force(self, qd: np.ndarray) -> np.ndarray:
+        """Smooth Coulomb friction torque -b_c (2/pi) arctan(s q_dot) of eq. 10 (the part MuJoCo does not
+        model; the viscous part is ``dof_damping``), (nv,) or (..., nv) N m."""
+        return -self._c * np.arctan(self.steepness * np.asarray(qd))
+
+    def coulomb_derivative(self, qd: np.ndarray) -> np.ndarray:
+        """d(coulomb_force)/d q_dot (diagonal), (nv,) or (..., nv), N m s/rad (<= 0)."""
+        sq = self.steepness * np.asarray(qd)
+        return -self._c * self.steepness / (1.0 + sq * sq)
+
+    # ------------------------------------------------------------------ stepping
+    def _set_state(self, x: np.ndarray) -> None:
+        d = self.data
+        d.qpos[:] = x[: self.nq]
+        d.qvel[:] = x[self.nq :]
+        d.time = 0.0
+
+    def _advance(self, u: np.ndarray) -> None:
+        """Apply u for ``substeps`` MuJoCo steps from the current state of ``self.data``."""
+        m, d = self.model, self.data
+        d.ctrl[:] = u
+        if self._has_coulomb:
+            c, s = self._c, self.steepness
+            for _ in range(self.substeps):
+                d.qfrc_applied[:] = -c * np.arctan(s * d.qvel)
+                mujoco.mj_step(m, d)
+        else:
+            for _ in range(self.substeps):
+                mujoco.mj_step(m, d)
+
+    def _check_x(self, x, name="x") -> np.ndarray:
+        x = np.asarray(x, dtype=float)
+        if x.shape != (self.nx,):
+            raise ValueError(f"{name} must have shape ({self.nx},) (q rad, q_dot rad/s), got {x.shape}")
+        return x
+
+    def _check_us(self, us) -> np.ndarray:
+        us = np.asarray(us, dtype=float)
+        if us.ndim != 2 or us.shape[1] != self.nu:
+            raise ValueError(f"us must have shape (N, {self.nu}) (N m), got {us.shape}")
+        return us
+
+    def step(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """One planner step: x (nx,) and u (nu,) N m -> x_next (nx,) after ``step_dt`` s.
+
+        u is applied as is, except that MuJoCo clamps it to the actuator ``ctrlrange`` (as the plant does).
+        """
+        x = self._check_x(x)
+        u = np.asarray(u, dtype=float)
+        if u.shape != (self.nu,):
+            raise ValueError(f"u must have shape ({self.nu},) (N m), got {u.shape}")
+        self._set_state(x)
+        self._advance(u)
+        return np.concatenate([self.data.qpos, self.data.qvel])
+
+    def rollout(self, x0: np.ndarray, us: np.ndarray) -> np.ndarray:
+        """Open-loop rollout: x0 (nx,), us (N, nu) N m -> xs (N+1, nx) with xs[0] = x0."""
+        x0 = self._check_x(x0, "x0")
+        us = self._check_us(us)
+        nq, d = self.nq, self.data
+        xs = np.empty((len(us) + 1, self.nx))
+        xs[0] = x0
+        self._set_state(x0)
+        for t in range(len(us)):
+            self._advance(us[t])
+            xs[t + 1, :nq] = d.qpos
+            xs[t + 1, nq:] = d.qvel
+        return xs
+
+    def rollout_closed_loop(
+        self,
+        x0: np.ndarray,
+        xs_ref: np.ndarray,
+        us_ref: np.ndarray,
+        K: np.ndarray,
+        k: np.ndarray,
+        alpha: float = 1.0,
+        u_min: np.ndarray | None = None,
+        u_max: np.ndarray | None = None,
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Closed-loop rollout u_t = clip(us_ref[t] + alpha k[t] + K[t] (x_t - xs_ref[t])) (eqs. 7-8).
+
+        Args:
+            x0: (nx,) start state. xs_ref: (N+1, nx) or (N, nx) reference states. us_ref: (N, nu) N m.
+            K: (N, nu, nx) feedback gains. k: (N, nu) feed-forward corrections, N m. alpha: step size.
+            u_min, u_max: (nu,) clip bounds, N m (default: the actuator bounds).
+
+        Returns:
+            ``(xs (N+1, nx), us (N, nu))``: the visited states and the applied (clipped) controls.
+        """
+        x0 = self._check_x(x0, "x0")
+        us_ref = self._check_us(us_ref)
+        N = len(us_ref)
+        lo = self.u_min if u_min is None else np.asarray(u_min, dtype=float)
+        hi = self.u_max if u_max is None else np.asarray(u_max, dtype=float)
+        ff = us_ref + alpha * np.asarray(k, dtype=float)
+        nq, d = self.nq, self.data
+        xs = np.empty((N + 1, self.nx))
+        us = np.empty((N, self.nu))
+        xs[0] = x0
+        self._set_state(x0)
+        x = xs[0]
+        for t in range(N):
+            u = ff[t] + K[t] @ (x - xs_ref[t])
+            np.clip(u, lo, hi, out=u)
+            us[t] = u
+            self._advance(u)
+            x = xs[t + 1]
+            x[:nq] = d.qpos
+            x[nq:] = d.qvel
+        return xs, us
+
+    # ------------------------------------------------------------------ eq. 4: linearisation
+    def linearize(self, xs: np.ndarray, us: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Jacobians A_k = df/dx, B_k = df/du of the planner step along a trajectory (eq. 4).
+
+        Args:
+            xs: (N+1, nx) or (N, nx) states (row N, if present, is ignored). us: (N, nu) N m.
+
+        Returns:
+            ``(A (N, nx, nx), B (N, nx, nu))``. MuJoCo's centred FD (``mjd_transitionFD``) per substep plus
+            the analytic derivative of the arctan Coulomb term; substeps chained. Each substep is evaluated
+            on the model's own rollout from xs[k] (xs[k+1] is not used).
+        """
+        us = self._check_us(us)
+        N = len(us)
+        xs = np.asarray(xs, dtype=float)
+        if xs.ndim != 2 or xs.shape[0] < N or xs.shape[1] != self.nx:
+            raise ValueError(f"xs must have shape ({N + 1}, {self.nx}) or ({N}, {self.nx}), got {xs.shape}")
+        m, d, nv, eps = self.model, self.data, self.nv, self.fd_eps
+        A = np.empty((N, self.nx, self.nx))
+        B = np.empty((N, self.nx, self.nu))
+        Aj, Bj = self._Aj, self._Bj
+        c, s = self._c, self.steepness
+        coul = self._has_coulomb
+        # FD at the clamped control: at a bound MuJoCo differences one-sidedly inwards, so Bj is the
+        # derivative w.r.t. a joint torque (what the friction correction needs); a control strictly outside
+        # its range has no effect (MuJoCo clamps it), so its column of B is zeroed.
+        uc = np.clip(us, self.u_min, self.u_max)
+        inside = ((us >= self.u_min) & (us <= self.u_max)).astype(float)
+        for t in range(N):
+            self._set_state(xs[t])
+            d.ctrl[:] = uc[t]
+            for j in range(self.substeps):
+                if coul:
+                    qd = d.qvel.copy()
+                    d.qfrc_applied[:] = -c * np.arctan(s * qd)
+                mujoco.mjd_transitionFD(m, d, eps, True, Aj, Bj, None, None)
+                if coul:
+                    Aj[:, nv:] += Bj * (-c * s / (1.0 + (s * qd) ** 2))
+                if j == 0:
+                    A[t] = Aj
+                    B[t] = Bj * inside[t]
+                else:
+                    A[t] = Aj @ A[t]
+                    B[t] = Aj @ B[t] + Bj * inside[t]
+                if j + 1 < self.substeps:
+                    mujoco.mj_step(m, d)
+        return A, B
