@@ -149,6 +149,7 @@ class ReachCost:
         if qd_limits.shape != (self.nv,) or np.any(qd_limits <= 0):
             raise ValueError(f"qd_limits must be ({self.nv},) positive speeds (rad/s), got {qd_limits!r}")
         self.qd_max = qd_limits.copy()
+        self._qd_lo = -self.qd_max
         self.has_orientation = target.rot is not None
         self._jacp = np.zeros((3, self.nv))
         self._jacr = np.zeros((3, self.nv))
@@ -171,11 +172,16 @@ class ReachCost:
 
     # ------------------------------------------------------------------ eqs. 13, 14 and the running state terms
     def _state_terms(self, k: int, q: np.ndarray, qd: np.ndarray) -> tuple[float, float, float]:
+        """dt * (P(q), V(q_dot), w_v*(k) |q_dot|^2) at step k.
+
+        [q - q_max]_+^2 + [q_min - q]_+^2 is computed as |q - clip(q, q_min, q_max)|^2 (the same numbers:
+        at most one of the two brackets is non-zero), which is cheaper per call.
+        """
         w = self.weights
-        P = w.w_pb * float(np.sum(np.maximum(q - self.q_max, 0.0) ** 2 + np.maximum(self.q_min - q, 0.0) ** 2))
-        V = w.w_vb * float(np.sum(np.maximum(qd - self.qd_max, 0.0) ** 2 + np.maximum(-self.qd_max - qd, 0.0) ** 2))
-        S = float(self._w_soft[k]) * float(qd @ qd)
-        return self.dt * P, self.dt * V, self.dt * S
+        eq = q - np.minimum(np.maximum(q, self.q_min), self.q_max)
+        ev = qd - np.minimum(np.maximum(qd, self._qd_lo), self.qd_max)
+        dt = self.dt
+        return dt * w.w_pb * float(eq @ eq), dt * w.w_vb * float(ev @ ev), dt * float(self._w_soft[k]) * float(qd @ qd)
 
     def stage_terms(self, k: int, x: np.ndarray, u: np.ndarray) -> dict[str, float]:
         """Running cost of step k (eqs. 12-15), each term already multiplied by dt.
@@ -188,22 +194,29 @@ class ReachCost:
         Returns:
             ``{"energy", "joint_limit", "velocity_limit", "soft_start_stop"}``, dimensionless cost units.
         """
+        e, P, V, S = self.stage_values(k, x[: self.nq], x[self.nq :], u)
+        return {"energy": e, "joint_limit": P, "velocity_limit": V, "soft_start_stop": S}
+
+    def stage_values(self, k: int, q: np.ndarray, qd: np.ndarray, u: np.ndarray) -> tuple[float, float, float, float]:
+        """The four terms of :meth:`stage_terms` as a tuple (energy, joint_limit, velocity_limit,
+        soft_start_stop), from q (nq,) rad, q_dot (nv,) rad/s and u (nu,) N m; the env's hot path."""
         if not 0 <= k < self.horizon:
             raise ValueError(f"step index k must be in [0, {self.horizon - 1}], got {k}")
-        q, qd = x[: self.nq], x[self.nq :]
         P, V, S = self._state_terms(k, q, qd)
-        return {
-            "energy": self.dt * self.weights.w_e * float(u @ u),
-            "joint_limit": P,
-            "velocity_limit": V,
-            "soft_start_stop": S,
-        }
+        return self.dt * self.weights.w_e * float(u @ u), P, V, S
 
     def stage(self, k: int, x: np.ndarray, u: np.ndarray) -> float:
         """Sum of :meth:`stage_terms`."""
         return sum(self.stage_terms(k, x, u).values())
 
     # ------------------------------------------------------------------ kinematics
+    def ee_pos(self, q: np.ndarray) -> np.ndarray:
+        """(3,) end-effector site position r(q) at joint angles ``q`` (nq,), m."""
+        d = self.data
+        d.qpos[:] = q
+        mujoco.mj_kinematics(self.model, d)
+        return d.site_xpos[self.site_id].copy()
+
     def ee_pose(self, q: np.ndarray, *, jacobians: bool = False):
         """End-effector site pose r(q) at joint angles ``q``.
 
@@ -262,11 +275,13 @@ class ReachCost:
             )
 
     def _running_state_cost(self, xs: np.ndarray) -> np.ndarray:
-        """(K+1,) dt * (P + V + w_v* |q_dot|^2) at every state."""
+        """(K+1,) dt * (P + V + w_v* |q_dot|^2) at every state (same formulas as :meth:`_state_terms`)."""
         w = self.weights
         q, qd = xs[:, : self.nq], xs[:, self.nq :]
-        P = w.w_pb * np.sum(np.maximum(q - self.q_max, 0) ** 2 + np.maximum(self.q_min - q, 0) ** 2, axis=1)
-        V = w.w_vb * np.sum(np.maximum(qd - self.qd_max, 0) ** 2 + np.maximum(-self.qd_max - qd, 0) ** 2, axis=1)
+        eq = q - np.minimum(np.maximum(q, self.q_min), self.q_max)
+        ev = qd - np.minimum(np.maximum(qd, self._qd_lo), self.qd_max)
+        P = w.w_pb * np.sum(eq * eq, axis=1)
+        V = w.w_vb * np.sum(ev * ev, axis=1)
         S = self._w_soft * np.sum(qd * qd, axis=1)
         return self.dt * (P + V + S)
 

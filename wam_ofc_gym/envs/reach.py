@@ -177,6 +177,7 @@ class WamReachEnv(MujocoEnv, utils.EzPickle):
             self.obs_slices[name] = slice(start, start + size)
             start += size
         self.observation_space = spaces.Box(-np.inf, np.inf, shape=(start,), dtype=np.float64)
+        self._obs_buffer = np.zeros(start)
         self._ctrl_low, self._ctrl_high = m.actuator_ctrlrange[:, 0].copy(), m.actuator_ctrlrange[:, 1].copy()
         self.target = None
         self._set_task(first)
@@ -226,6 +227,7 @@ class WamReachEnv(MujocoEnv, utils.EzPickle):
 
     def _set_obstacle(self, obstacle):
         m, g = self.model, self._obstacle_geom
+        self._obstacle_on = obstacle is not None
         if obstacle is None:
             m.geom_conaffinity[g] = 0
             m.geom_rgba[g, 3] = 0.0
@@ -273,6 +275,7 @@ class WamReachEnv(MujocoEnv, utils.EzPickle):
         self._set_task(self._resolve(opts.get("target", self._target_spec), self.np_random))
         self._perturbations = Perturbations.from_any(opts["perturbations"]) if "perturbations" in opts else self._default_perturbations
         self._torque_std, qpos_std, qvel_std = self._perturbations.stds(self.model.nv)
+        self._has_torque_noise = bool(np.any(self._torque_std))
         self._pulse_bodies = [mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_BODY, p.body) for p in self._perturbations.force_pulses]
         for p, b in zip(self._perturbations.force_pulses, self._pulse_bodies):
             if b < 0:
@@ -302,11 +305,15 @@ class WamReachEnv(MujocoEnv, utils.EzPickle):
         return info
 
     def _get_obs(self) -> np.ndarray:
-        parts = [self.data.qpos, self.data.qvel, self.target.pos]
+        obs = self._obs_buffer
+        sl = self.obs_slices
+        obs[sl["qpos"]] = self.data.qpos
+        obs[sl["qvel"]] = self.data.qvel
+        obs[sl["target_pos"]] = self.target.pos
         if self._orientation:
-            parts.append(self.target.rot.ravel())
-        parts.append([self._k / self.horizon])
-        return np.concatenate(parts)
+            obs[sl["target_rot"]] = self.target.rot.ravel()
+        obs[-1] = self._k / self.horizon
+        return obs.copy()
 
     def _check_action(self, action) -> np.ndarray:
         try:
@@ -315,9 +322,9 @@ class WamReachEnv(MujocoEnv, utils.EzPickle):
             raise ValueError(f"action must be {self.model.nu} numbers (N m): {e}") from None
         if a.shape != (self.model.nu,):
             raise ValueError(f"action must have shape ({self.model.nu},) (joint torques, N m), got {a.shape}")
-        if not np.all(np.isfinite(a)):
+        if not np.isfinite(a).all():
             raise ValueError(f"action contains NaN or inf: {a.tolist()}")
-        return np.clip(a, self._ctrl_low, self._ctrl_high)
+        return np.minimum(np.maximum(a, self._ctrl_low), self._ctrl_high)
 
     def _obstacle_force(self) -> float:
         """Norm of the total contact force between the arm and the obstacle in ``data`` now, N."""
@@ -338,44 +345,61 @@ class WamReachEnv(MujocoEnv, utils.EzPickle):
             raise RuntimeError("the episode has ended (horizon reached): call reset()")
         u = self._check_action(action)
         m, d, cost = self.model, self.data, self.cost
-        terms = dict.fromkeys(REWARD_TERMS, 0.0)
+        energy = joint = vel = soft = 0.0
         peak_force = 0.0
         dt = m.opt.timestep
+        noise = self._has_torque_noise
+        pulses = self._perturbations.force_pulses
+        abs_u = float(np.abs(u).sum())
+        sq_u = float(u @ u)
+        d.ctrl[:] = u
         for _ in range(self.frame_skip):
             k = self._k
-            st = cost.stage_terms(k, np.concatenate([d.qpos, d.qvel]), u)
-            for name, value in st.items():
-                terms[name] += value
-            d.ctrl[:] = u
-            if np.any(self._torque_std):
+            e, P, V, S = cost.stage_values(k, d.qpos, d.qvel, u)
+            energy += e
+            joint += P
+            vel += V
+            soft += S
+            if noise:
                 d.qfrc_applied[:] = self.np_random.normal(size=m.nv) * self._torque_std
-            d.xfrc_applied[:] = 0.0
-            t = k * dt
-            for p, b in zip(self._perturbations.force_pulses, self._pulse_bodies):
-                if p.active(t):
-                    d.xfrc_applied[b, :3] += p.force
+            if pulses:
+                d.xfrc_applied[:] = 0.0
+                t = k * dt
+                for p, b in zip(pulses, self._pulse_bodies):
+                    if p.active(t):
+                        d.xfrc_applied[b, :3] += p.force
             mujoco.mj_step(m, d)
-            peak_force = max(peak_force, self._obstacle_force())
-            self._energy_abs += float(np.sum(np.abs(u)))
-            self._energy_sq += float(u @ u) * dt
+            if self._obstacle_on:
+                peak_force = max(peak_force, self._obstacle_force())
+            self._energy_abs += abs_u
+            self._energy_sq += sq_u * dt
             self._k += 1
         terminated = self._k >= self.horizon
-        x = self.state()
+        position = velocity = orientation = 0.0
         if terminated:
-            for name, value in cost.terminal_terms(x).items():
-                terms[name] += value
-        info = {f"reward_{name}": -value for name, value in terms.items()}
-        reward = float(sum(info.values()))
+            t = cost.terminal_terms(np.concatenate([d.qpos, d.qvel]))
+            position, velocity, orientation = t["position"], t["velocity"], t["orientation"]
+            joint += t["joint_limit"]
+            vel += t["velocity_limit"]
+            soft += t["soft_start_stop"]
+        info = {
+            "reward_energy": -energy,
+            "reward_joint_limit": -joint,
+            "reward_velocity_limit": -vel,
+            "reward_soft_start_stop": -soft,
+            "reward_position": -position,
+            "reward_velocity": -velocity,
+            "reward_orientation": -orientation,
+        }
+        reward = sum(info.values())  # exactly the sum of the reward_* terms, in this order
         self._total_cost -= reward
-        pos, rot = cost.ee_pose(x[: m.nq])
-        info.update(
-            ee_pos=pos,
-            target_pos=self.target.pos.copy(),
-            distance=float(np.linalg.norm(pos - self.target.pos)),
-            torque=u,
-            step_index=self._k,
-            contact_force=peak_force,
-        )
+        pos = cost.ee_pos(d.qpos)
+        info["ee_pos"] = pos
+        info["target_pos"] = self.target.pos.copy()
+        info["distance"] = float(np.linalg.norm(pos - self.target.pos))
+        info["torque"] = u
+        info["step_index"] = self._k
+        info["contact_force"] = peak_force
         if terminated:
             info.update(
                 target_error=info["distance"],
@@ -384,7 +408,7 @@ class WamReachEnv(MujocoEnv, utils.EzPickle):
                 total_cost=self._total_cost,
             )
             if self.target.rot is not None:
-                info["orientation_error_ypr"] = ypr_error(rot, self.target.rot)
+                info["orientation_error_ypr"] = ypr_error(cost.ee_pose(d.qpos)[1], self.target.rot)
         if self.render_mode == "human":
             self.render()
         return self._get_obs(), reward, terminated, False, info
