@@ -55,6 +55,7 @@ class MujocoDynamics:
 
     Attributes:
         model, data: the model's own ``MjModel`` / ``MjData``.
+        source_model: the model it was built from (kept to rebuild it at another step, not modified).
         nq, nv, nu, nx: sizes (nx = nq + nv).
         viscous: (nv,) B, N m s/rad. coulomb: (nv,) b_c, N m (both zero with ``friction=False``).
         step_dt: duration of one planner step, ``dt * substeps``, s.
@@ -122,6 +123,7 @@ class MujocoDynamics:
         m.opt.timestep = dt
         if not joint_limits:
             m.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_CONSTRAINT)
+        self.source_model = model
         self.model = m
         self.data = mujoco.MjData(m)
         mujoco.mj_setConst(m, self.data)
@@ -143,6 +145,14 @@ class MujocoDynamics:
         self.u_max = m.actuator_ctrlrange[:, 1].copy()
         self._Aj = np.zeros((self.nx, self.nx))
         self._Bj = np.zeros((self.nx, self.nu))
+
+    def with_timestep(self, dt: float, substeps: int = 1) -> "MujocoDynamics":
+        """The same internal model (same source model and options) with another step ``dt`` (s) and
+        ``substeps`` (multi-resolution, section IV-C)."""
+        return MujocoDynamics(
+            self.source_model, dt=dt, substeps=substeps, coulomb_steepness=self.steepness,
+            mass_scale=self.mass_scale, friction=self.friction, joint_limits=self.joint_limits, fd_eps=self.fd_eps,
+        )
 
     # ------------------------------------------------------------------ eq. 10 (smooth Coulomb part)
     def coulomb_force(self, qd: np.ndarray) -> np.ndarray:
