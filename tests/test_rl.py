@@ -1,0 +1,165 @@
+"""RL: wrappers, SB3 check_env, tiny training runs, SB3Policy loading and its errors."""
+
+import json
+import warnings
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+pytest.importorskip("stable_baselines3")
+pytest.importorskip("torch")
+
+from stable_baselines3 import PPO, SAC  # noqa: E402
+from stable_baselines3.common.env_checker import check_env  # noqa: E402
+
+from train.common import TrainArgs, field_docs, load_hyperparams, parse_args, train  # noqa: E402
+from train.evaluate import run_episode  # noqa: E402
+from wam_ofc_gym.policies.base import Policy  # noqa: E402
+from wam_ofc_gym.policies.sb3 import SB3Policy  # noqa: E402
+from wam_ofc_gym.wrappers import RLEnvSpec, make_rl_env  # noqa: E402
+
+TINY_SAC = {"policy_kwargs": {"net_arch": [32, 32]}, "batch_size": 32, "learning_starts": 100, "buffer_size": 5000}
+
+
+def tiny_args(tmp_path, **kw) -> TrainArgs:
+    base = dict(
+        run_dir=str(tmp_path), progress_bar=False, eval_freq=10**9, checkpoint_freq=0, total_timesteps=400,
+        n_envs=2, frame_skip=10,
+    )
+    return TrainArgs(**{**base, **kw})
+
+
+@pytest.fixture(scope="module")
+def trained(tmp_path_factory):
+    """A tiny SAC agent (400 decisions) trained by train.common.train; returns (run dir, model)."""
+    import torch
+
+    torch.set_num_threads(1)
+    tmp = tmp_path_factory.mktemp("sac")
+    model, run, summary = train(tiny_args(tmp, eval_freq=200), "sac", SAC, TINY_SAC)
+    assert summary["decisions"] == 400
+    return run, model
+
+
+@pytest.mark.parametrize("gravity", [False, True])
+@pytest.mark.parametrize("env_id", ["WamReach4-v0", "WamReach7Pose-v0"])
+def test_check_env_no_warnings(env_id, gravity):
+    with warnings.catch_warnings(record=True) as rec:
+        warnings.simplefilter("always")
+        env = make_rl_env(env_id, frame_skip=10, gravity_compensated=gravity, reward_scale=1e-3, target="random")
+        check_env(env)
+    assert [str(w.message) for w in rec] == []
+    assert env.action_space == gym.spaces.Box(-1.0, 1.0, (env.unwrapped.model.nu,), np.float32)
+
+
+def test_gravity_wrapper_holds_and_cost_counts_full_torque():
+    env = make_rl_env("WamReach4-v0", frame_skip=10, gravity_compensated=True, monitor=False)
+    raw = gym.make("WamReach4-v0", frame_skip=10)
+    obs, info = env.reset(seed=3)
+    raw.reset(seed=3)
+    g = env.unwrapped.gravity_compensation(info["q0"])
+    obs2, r, *_, info2 = env.step(np.zeros(4, np.float32))
+    np.testing.assert_allclose(info2["torque"], g, atol=1e-5)  # zero agent action = g(q0)
+    assert np.max(np.abs(obs2[4:8])) < 0.05  # nearly at rest (friction, no gravity drop)
+    _, r_raw, *_ = raw.step(info2["torque"])
+    assert r == r_raw != 0.0  # the cost counts the full applied torque, energy included
+
+
+def test_monitor_logs_raw_cost_and_reward_is_scaled():
+    env = make_rl_env("WamReach4-v0", frame_skip=40, reward_scale=1e-3, target="center")
+    env.reset(seed=0)
+    env.action_space.seed(0)
+    total, done = 0.0, False
+    while not done:
+        _, r, term, trunc, info = env.step(env.action_space.sample())
+        total += r
+        done = term or trunc
+    assert info["episode"]["r"] == pytest.approx(-info["total_cost"], rel=1e-5)
+    assert total == pytest.approx(-1e-3 * info["total_cost"], rel=1e-9)
+
+
+def test_spec_roundtrip_and_errors(tmp_path):
+    spec = RLEnvSpec("WamReach4-v0", frame_skip=10, gravity_compensated=True, obs_dim=12, act_dim=4)
+    spec.save(tmp_path / "a.zip")
+    assert RLEnvSpec.load(tmp_path / "a.zip") == spec
+    with pytest.raises(ValueError, match="no metadata sidecar"):
+        RLEnvSpec.load(tmp_path / "b.zip")
+    with pytest.raises(ValueError, match="frame_skip"):
+        RLEnvSpec("WamReach4-v0", frame_skip=0)
+    (tmp_path / "c.json").write_text(json.dumps({"version": 1, "env_id": "x", "bogus": 1}))
+    with pytest.raises(ValueError, match="unknown keys"):
+        RLEnvSpec.load(tmp_path / "c.zip")
+
+
+def test_parse_args_and_hyperparams():
+    from train.sac import Args
+
+    a = parse_args(Args, ["--seed", "7", "--no-gravity-compensated", "--reward-scale", "0.01", "--learning-starts", "9"])
+    assert (a.seed, a.gravity_compensated, a.reward_scale, a.learning_starts, a.frame_skip) == (7, False, 0.01, 9, None)
+    docs = field_docs(Args)
+    assert set(docs) == {f for f in Args.__dataclass_fields__}  # every field documented
+    for algo in ("sac", "ppo"):
+        hp = load_hyperparams(TrainArgs.hyperparams, "WamReach4-v0", algo)
+        assert hp["env"]["frame_skip"] == 10 and hp["total_timesteps"] > 0
+    with pytest.raises(ValueError, match="no hyperparameters"):
+        load_hyperparams(TrainArgs.hyperparams, "Nope-v0", "sac")
+
+
+def test_smoke_train_save_load_evaluate(trained):
+    run, model = trained
+    for name in ("agent.zip", "best_model.zip", "agent.json", "rl_spec.json", "evaluations.npz"):
+        assert (run / name).exists(), name
+    policy = SB3Policy.load(run / "agent.zip")
+    assert isinstance(policy, Policy) and policy.frame_skip_model == 10
+    # the policy on the RAW env reproduces model.predict on the wrapped training stack exactly
+    wrapped = policy.spec.make_env(target="left")
+    obs, _ = wrapped.reset(seed=0)
+    done, cost_wrapped = False, None
+    while not done:
+        obs, _, term, trunc, info = wrapped.step(model.predict(obs, deterministic=True)[0])
+        done = term or trunc
+    cost_wrapped = info["total_cost"]
+    m10 = run_episode(policy.make_env(), policy, "left")
+    m1 = run_episode(gym.make("WamReach4-v0", frame_skip=1), SB3Policy.load(run / "agent.zip", gym.make("WamReach4-v0")), "left")
+    assert m10["total_cost"] == pytest.approx(cost_wrapped, rel=1e-6)
+    assert m1["total_cost"] == pytest.approx(cost_wrapped, rel=1e-6)  # held decisions at 500 Hz: same run
+    assert m10["return_check"] and np.isfinite(m10["target_error_mm"])
+    best = SB3Policy.load(run / "best_model.zip")  # directory sidecar
+    assert best.spec.env_id == "WamReach4-v0"
+
+
+def test_same_seed_same_actions(tmp_path):
+    obs = np.random.default_rng(0).normal(size=(16, 12))
+    acts = []
+    for i in range(2):
+        model, _, _ = train(tiny_args(tmp_path / str(i), total_timesteps=300), "sac", SAC, TINY_SAC)
+        acts.append(model.predict(obs, deterministic=True)[0])
+    model3, _, _ = train(tiny_args(tmp_path / "2", total_timesteps=300, seed=2), "sac", SAC, TINY_SAC)
+    np.testing.assert_array_equal(acts[0], acts[1])
+    assert not np.array_equal(acts[0], model3.predict(obs, deterministic=True)[0])
+
+
+def test_ppo_smoke(tmp_path):
+    model, run, summary = train(
+        tiny_args(tmp_path, total_timesteps=2000, n_envs=2), "ppo", PPO,
+        {"n_steps": 400, "batch_size": 200, "n_epochs": 2, "policy_kwargs": {"net_arch": [32, 32]}},
+    )
+    assert summary["decisions"] >= 2000
+    policy = SB3Policy.load(run / "agent.zip")
+    assert np.isfinite(run_episode(policy.make_env(), policy, "center")["total_cost"])
+
+
+def test_mismatched_model_raises(trained, tmp_path):
+    run, _ = trained
+    with pytest.raises(ValueError, match="trained on 'WamReach4-v0'"):
+        SB3Policy.load(run / "agent.zip", gym.make("WamReach7-v0", frame_skip=10))
+    with pytest.raises(ValueError, match="frame_skip"):
+        SB3Policy.load(run / "agent.zip", gym.make("WamReach4-v0", frame_skip=4))
+    # a sidecar claiming another env, or an env built without an id: size checks still catch it
+    from wam_ofc_gym.envs.reach import WamReachEnv
+
+    with pytest.raises(ValueError, match="observation size mismatch"):
+        SB3Policy.load(run / "agent.zip", WamReachEnv(dof=7, frame_skip=10))
+    with pytest.raises(ValueError, match="does not exist"):
+        SB3Policy.load(tmp_path / "missing.zip")

@@ -1,0 +1,54 @@
+# Zoo-style hyperparameters, keyed by env id, then algorithm. Plain mappings only.
+# "env" holds the RL-env choices (wam_ofc_gym.wrappers.make_rl_env); "algo" is passed to the SB3 class.
+# Command-line flags of train/sac.py / train/ppo.py override "env" entries and total_timesteps.
+
+defaults: &defaults
+  env: &env-defaults
+    frame_skip: 10            # 20 ms decisions, 80 per 1.6 s episode
+    gravity_compensated: true # agent torque relative to g(q) (the cost still counts the full torque)
+    reward_scale: 0.001       # learning only; evaluation uses the raw cost
+    n_envs: 2
+
+sac-defaults: &sac-defaults
+  <<: *defaults
+  total_timesteps: 1000000
+  algo:
+    learning_rate: 0.0003
+    buffer_size: 1000000
+    batch_size: 256
+    learning_starts: 5000
+    gamma: 0.99
+    tau: 0.005
+    train_freq: 1
+    gradient_steps: -1        # one gradient step per collected transition (n_envs per env step)
+    ent_coef: auto_0.1
+    policy_kwargs:
+      net_arch: [256, 256]
+
+ppo-defaults: &ppo-defaults
+  <<: *defaults
+  total_timesteps: 3000000
+  env:
+    <<: *env-defaults
+    n_envs: 8
+  algo:
+    learning_rate: 0.0003
+    n_steps: 1024             # per env: 8 x 1024 = 102 episodes of 80 decisions per update
+    batch_size: 256
+    n_epochs: 10
+    gamma: 0.99
+    gae_lambda: 0.95
+    clip_range: 0.2
+    ent_coef: 0.0
+    max_grad_norm: 0.5
+    policy_kwargs:
+      net_arch: [256, 256]
+      log_std_init: -1.0
+
+WamReach4-v0:
+  sac: *sac-defaults
+  ppo: *ppo-defaults
+
+WamReach7-v0:
+  sac: *sac-defaults
+  ppo: *ppo-defaults

@@ -1,0 +1,37 @@
+"""Train SB3's PPO on a WAM reaching env, on exactly the env's reward -(the paper's cost).
+
+    python -m train.ppo --env-id WamReach4-v0 --seed 1 --max-minutes 65
+
+Same set-up as ``train/sac.py`` (goal-conditioned training over random targets, evaluation on the paper's
+targets with the raw cost); hyperparameters from the ``ppo`` entry of ``train/hyperparams.yml``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from train.common import TrainArgs, parse_args, train
+
+
+@dataclass
+class Args(TrainArgs):
+    """PPO on a WAM reaching env (unset values come from train/hyperparams.yml)."""
+
+    n_steps: int | None = None
+    """decisions per env between updates (the rollout is n_steps x n_envs)"""
+    batch_size: int | None = None
+    """minibatch size"""
+
+
+def main(argv: list[str] | None = None, args: Args | None = None):
+    """Parse ``argv`` (or take ``args``) and train; returns (model, run directory, summary)."""
+    from stable_baselines3 import PPO
+
+    args = parse_args(Args, argv) if args is None else args
+    # ALGO LOGIC: PPO's settings are in hyperparams.yml's "algo" entry and these overrides
+    override = {k: getattr(args, k) for k in ("n_steps", "batch_size") if getattr(args, k) is not None}
+    return train(args, "ppo", PPO, override)
+
+
+if __name__ == "__main__":
+    main()

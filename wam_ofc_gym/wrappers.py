@@ -1,0 +1,218 @@
+"""Wrappers that turn a WAM reaching env into an RL training env, and the metadata to undo them.
+
+The RL agent trains on exactly the env's reward, -(the paper's cost, eqs. 3, 12-15); the wrappers only
+change the units the agent works in:
+
+* :class:`GravityCompensatedAction` (optional): the agent's torque is added to the gravity compensation
+  g(q) at the decision step, so that the zero action holds the arm still. The env still applies, clips and
+  costs the *full* torque g(q) + a (N m), so the cost is unchanged.
+* gymnasium's ``RescaleAction`` maps the agent's [-1, 1]^nu (float32) onto the torque box (N m), as SB3's
+  ``check_env`` asks.
+* :class:`ScaleReward` multiplies the reward by a constant for learning only (the cost of doing nothing is
+  ~2.7e4, of a good reach a few hundred). It sits *outside* SB3's ``Monitor``, so the episode returns that
+  ``Monitor``/``EvalCallback`` report are the raw -(cost).
+
+The observation stays the env's float64 ``Box(-inf, inf)``: SB3's ``check_env`` does not warn about it
+(SB3 casts to float32 inside the policy).
+
+Stack built by :func:`make_rl_env`, innermost first::
+
+    WamReachEnv(frame_skip) -> [GravityCompensatedAction] -> RescaleAction(-1, 1) -> [Monitor] -> [ScaleReward]
+
+:class:`RLEnvSpec` records these choices; it is saved as a JSON sidecar beside a trained model so that
+:class:`~wam_ofc_gym.policies.sb3.SB3Policy` can rebuild the same env and undo the wrappers.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import gymnasium as gym
+import mujoco
+import numpy as np
+from gymnasium.wrappers import RescaleAction
+
+from .model import gravity_compensation
+
+#: Version of the sidecar format written by :meth:`RLEnvSpec.save`.
+SPEC_VERSION = 1
+
+#: File name of the directory-wide sidecar (one per run directory and its checkpoints).
+DIR_SIDECAR = "rl_spec.json"
+
+
+class GravityCompensatedAction(gym.ActionWrapper):
+    """Add the gravity compensation g(q) to the agent's torque: applied torque = clip(a + g(q_k)) N m.
+
+    ``q_k`` is the posture at the decision step (the torque is then held for the env's ``frame_skip`` plant
+    steps, like any action). The action space is the env's torque box (N m); the agent's torque ``a`` is
+    relative to g(q). The raw env clips the sum to its ``ctrlrange``, and the reward and the energy metrics
+    count that full applied torque, so the task and its cost are unchanged.
+
+    The wrapper keeps its own ``MjData`` for g(q) and never touches the env's.
+    """
+
+    def __init__(self, env: gym.Env):
+        super().__init__(env)
+        if not isinstance(env.action_space, gym.spaces.Box):
+            raise ValueError(f"GravityCompensatedAction needs a Box action space, got {env.action_space}")
+        self._model = env.unwrapped.model
+        self._scratch = mujoco.MjData(self._model)
+
+    def action(self, action):
+        """(nu,) agent torque relative to g(q), N m -> (nu,) torque for the env, N m (unclipped)."""
+        q = self.env.unwrapped.data.qpos
+        return np.asarray(action, dtype=np.float64) + gravity_compensation(self._model, q, self._scratch)
+
+
+class ScaleReward(gym.RewardWrapper):
+    """Multiply the reward by a constant ``scale`` > 0 (for learning only; ``info`` is unchanged)."""
+
+    def __init__(self, env: gym.Env, scale: float):
+        super().__init__(env)
+        if not (np.isfinite(scale) and scale > 0):
+            raise ValueError(f"reward scale must be finite and > 0, got {scale!r}")
+        self.scale = float(scale)
+
+    def reward(self, reward):
+        """Scaled reward (dimensionless)."""
+        return self.scale * reward
+
+
+@dataclass
+class RLEnvSpec:
+    """How the env a model was trained on is built; saved as a JSON sidecar beside the model.
+
+    Attributes:
+        env_id: registered env id, e.g. ``"WamReach4-v0"``.
+        frame_skip: plant steps of 2 ms per agent decision.
+        gravity_compensated: the agent's action is relative to g(q) (:class:`GravityCompensatedAction`).
+        reward_scale: factor applied to the reward during training (the evaluation uses the raw cost).
+        obs_dim: size of the observation vector.
+        act_dim: number of actions (joint torques).
+        algo: SB3 algorithm name (``"sac"``, ``"ppo"``), used to pick the class at load time.
+        env_kwargs: other kwargs passed to ``gym.make`` (e.g. ``{"target": "random"}`` for training).
+    """
+
+    env_id: str
+    frame_skip: int = 1
+    gravity_compensated: bool = False
+    reward_scale: float = 1.0
+    obs_dim: int | None = None
+    act_dim: int | None = None
+    algo: str = "sac"
+    env_kwargs: dict = field(default_factory=dict)
+
+    def __post_init__(self):
+        if not isinstance(self.frame_skip, (int, np.integer)) or self.frame_skip < 1:
+            raise ValueError(f"frame_skip must be an integer >= 1, got {self.frame_skip!r}")
+        if not (np.isfinite(self.reward_scale) and self.reward_scale > 0):
+            raise ValueError(f"reward_scale must be finite and > 0, got {self.reward_scale!r}")
+        for key in ("frame_skip", "env_id"):
+            if key in self.env_kwargs:
+                raise ValueError(f"env_kwargs must not contain {key!r}; it is a field of RLEnvSpec")
+
+    @staticmethod
+    def sidecar_path(model_path: str | Path) -> Path:
+        """The JSON sidecar of a model file: ``agent.zip`` -> ``agent.json``; if that does not exist, the
+        directory's shared ``rl_spec.json`` (:data:`DIR_SIDECAR`, used for checkpoints and best models)."""
+        p = Path(model_path)
+        own = p.with_suffix(".json") if p.suffix == ".zip" else p.with_name(p.name + ".json")
+        shared = p.parent / DIR_SIDECAR
+        return own if own.exists() or not shared.exists() else shared
+
+    def write(self, path: str | Path) -> Path:
+        """Write this spec as JSON to exactly ``path``; returns it."""
+        path = Path(path)
+        path.write_text(json.dumps({"version": SPEC_VERSION, **asdict(self)}, indent=2) + "\n")
+        return path
+
+    def save(self, model_path: str | Path) -> Path:
+        """Write the sidecar of ``model_path`` (``agent.zip`` -> ``agent.json``); returns its path."""
+        p = Path(model_path)
+        return self.write(p.with_suffix(".json") if p.suffix == ".zip" else p.with_name(p.name + ".json"))
+
+    @classmethod
+    def load(cls, model_path: str | Path) -> "RLEnvSpec":
+        """Read the sidecar of ``model_path`` (see :meth:`sidecar_path`).
+
+        Raises:
+            ValueError: no sidecar, or one of an unknown version or with unknown keys.
+        """
+        path = cls.sidecar_path(model_path)
+        if not path.exists():
+            raise ValueError(f"no metadata sidecar {path} beside the model {model_path} (written by train/*.py)")
+        data = json.loads(path.read_text())
+        version = data.pop("version", None)
+        if version != SPEC_VERSION:
+            raise ValueError(f"sidecar {path} has version {version!r}; this code reads version {SPEC_VERSION}")
+        known = set(cls.__dataclass_fields__)
+        unknown = set(data) - known
+        if unknown:
+            raise ValueError(f"sidecar {path} has unknown keys {sorted(unknown)}; allowed: {sorted(known)}")
+        return cls(**data)
+
+    def make_env(self, *, monitor: bool = False, scale_reward: bool = False, **overrides) -> gym.Env:
+        """The wrapped env of this spec (see :func:`make_rl_env`); ``overrides`` update ``env_kwargs``."""
+        return make_rl_env(
+            self.env_id, frame_skip=self.frame_skip, gravity_compensated=self.gravity_compensated,
+            reward_scale=self.reward_scale if scale_reward else None, monitor=monitor,
+            **{**self.env_kwargs, **overrides},
+        )
+
+
+def make_rl_env(
+    env_id: str,
+    *,
+    frame_skip: int = 10,
+    gravity_compensated: bool = False,
+    reward_scale: float | None = None,
+    monitor: bool = True,
+    **env_kwargs,
+) -> gym.Env:
+    """Build the RL stack ``env -> [gravity] -> RescaleAction(-1, 1) -> [Monitor] -> [ScaleReward]``.
+
+    Args:
+        env_id: a registered WAM env id.
+        frame_skip: plant steps (2 ms) per agent decision; must divide the env's horizon.
+        gravity_compensated: wrap with :class:`GravityCompensatedAction`.
+        reward_scale: wrap with :class:`ScaleReward` (``None``: raw reward).
+        monitor: wrap with SB3's ``Monitor`` (inside the scaling, so it logs the raw -(cost)); needs
+            stable-baselines3.
+        **env_kwargs: passed to ``gym.make`` (``target="random"`` for goal-conditioned training).
+
+    Returns:
+        The wrapped env; its action space is ``Box(-1, 1, (nu,), float32)``.
+    """
+    import wam_ofc_gym  # noqa: F401  (registers the ids)
+
+    env = gym.make(env_id, frame_skip=frame_skip, **env_kwargs)
+    if gravity_compensated:
+        env = GravityCompensatedAction(env)
+    n = env.action_space.shape[0]
+    # float32 bounds: python floats would make gymnasium warn about a float64 -> float32 cast
+    env = RescaleAction(env, np.full(n, -1.0, np.float32), np.full(n, 1.0, np.float32))
+    if monitor:
+        from stable_baselines3.common.monitor import Monitor
+
+        env = Monitor(env, info_keywords=("total_cost", "target_error", "energy_abs"))
+    if reward_scale is not None:
+        env = ScaleReward(env, reward_scale)
+    return env
+
+
+def unscale_action(action: np.ndarray, low: np.ndarray, high: np.ndarray) -> np.ndarray:
+    """Map an agent action in [-1, 1]^nu to the torque box [low, high] (N m), as ``RescaleAction`` does.
+
+    Args:
+        action: (nu,) agent action (clipped to [-1, 1] first, as SB3's ``predict`` already does).
+        low, high: (nu,) bounds of the wrapped env's action space, N m.
+
+    Returns:
+        (nu,) torque, N m.
+    """
+    a = np.clip(np.asarray(action, dtype=np.float64), -1.0, 1.0)
+    low, high = np.asarray(low, dtype=np.float64), np.asarray(high, dtype=np.float64)
+    return low + (high - low) * (a + 1.0) / 2.0
