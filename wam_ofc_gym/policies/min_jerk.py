@@ -110,6 +110,7 @@ def min_jerk(q_start, q_end, duration: float, dt: float) -> tuple[np.ndarray, np
     q = q_start[None, :] + dq * (s**3 * (10.0 - 15.0 * s + 6.0 * s**2))
     qd = dq / T * (s**2 * (30.0 - 60.0 * s + 30.0 * s**2))
     qdd = dq / T**2 * (s * (60.0 - 180.0 * s + 120.0 * s**2))
+    q[-1] = q_end  # exact end posture (no rounding in q_start + dq)
     return q, qd, qdd
 
 
