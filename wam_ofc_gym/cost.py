@@ -372,13 +372,18 @@ class ReachCost:
             raise ValueError(f"dt = {dt} s does not divide the task duration {duration} s")
         Ks = self.weights.K_s
         Ks_new = 0 if Ks == 0 else max(1, int(round(Ks * self.dt / dt)))
-        return ReachCost(
-            self.model,
-            self.target,
-            horizon=K,
-            dt=dt,
-            weights=replace(self.weights, K_s=Ks_new),
-            q_limits=np.stack([self.q_min, self.q_max], axis=1),
-            qd_limits=self.qd_max,
-            site=self.site,
+        return self._copy(horizon=K, dt=dt, weights=replace(self.weights, K_s=Ks_new))
+
+    def with_target(self, target: Target) -> "ReachCost":
+        """The same cost (model, horizon, dt, weights, limits, site) for another :class:`Target`."""
+        if not isinstance(target, Target):
+            raise ValueError(f"target must be a Target, got {type(target).__name__}")
+        return self._copy(target=target)
+
+    def _copy(self, **changes) -> "ReachCost":
+        kw = dict(
+            target=self.target, horizon=self.horizon, dt=self.dt, weights=self.weights,
+            q_limits=np.stack([self.q_min, self.q_max], axis=1), qd_limits=self.qd_max, site=self.site,
         )
+        kw.update(changes)
+        return ReachCost(self.model, kw.pop("target"), **kw)

@@ -171,6 +171,12 @@ class MujocoDynamics:
         d.qpos[:] = x[: self.nq]
         d.qvel[:] = x[self.nq :]
         d.time = 0.0
+        d.warning[mujoco.mjtWarning.mjWARN_BADQACC].number = 0
+
+    def _diverged(self) -> bool:
+        """True when MuJoCo hit a non-finite or huge acceleration since :meth:`_set_state` (it then resets
+        the state silently, so the rest of a rollout would be meaningless)."""
+        return self.data.warning[mujoco.mjtWarning.mjWARN_BADQACC].number > 0
 
     def _advance(self, u: np.ndarray) -> None:
         """Apply u for ``substeps`` MuJoCo steps from the current state of ``self.data``."""
@@ -208,6 +214,8 @@ class MujocoDynamics:
             raise ValueError(f"u must have shape ({self.nu},) (N m), got {u.shape}")
         self._set_state(x)
         self._advance(u)
+        if self._diverged():
+            return np.full(self.nx, np.nan)
         return np.concatenate([self.data.qpos, self.data.qvel])
 
     def rollout(self, x0: np.ndarray, us: np.ndarray) -> np.ndarray:
@@ -222,6 +230,8 @@ class MujocoDynamics:
             self._advance(us[t])
             xs[t + 1, :nq] = d.qpos
             xs[t + 1, nq:] = d.qvel
+        if self._diverged():  # an unstable rollout: report it as non-finite, never as a reset state
+            xs[1:] = np.nan
         return xs
 
     def rollout_closed_loop(
@@ -265,6 +275,8 @@ class MujocoDynamics:
             x = xs[t + 1]
             x[:nq] = d.qpos
             x[nq:] = d.qvel
+        if self._diverged():  # an unstable rollout: report it as non-finite, never as a reset state
+            xs[1:] = np.nan
         return xs, us
 
     # ------------------------------------------------------------------ eq. 4: linearisation

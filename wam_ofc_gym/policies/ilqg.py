@@ -1,0 +1,417 @@
+"""The ILQG policy: a locally optimal plan (ū_k, x̄_k) with time-indexed feedback gains L_k (eqs. 7-8).
+
+:class:`ILQGPolicy` plans, at :meth:`~ILQGPolicy.reset`, the episode's reach with the env's own
+:class:`~wam_ofc_gym.cost.ReachCost` (eqs. 3, 12-15) on the planner's internal model
+(:class:`~wam_ofc_gym.dynamics.MujocoDynamics`: smooth friction of eq. 10, no joint stops), solved by
+:func:`wam_ofc_gym.ilqg.solve`. At every env step :meth:`~ILQGPolicy.act` applies the feedback law
+
+    u_k = ū_k + L_k (x_k − x̄_k)                                              (eqs. 7-8)
+
+clipped to the actuators' torque bounds, with k read from the observation's phase.
+
+Plans and trials. The paper plans once, offline, and runs that plan (with its gains) ten times on the
+robot. By default (``plan_from="nominal"``) the policy plans from the nominal start: the episode's rest
+posture ``info["q0"]`` at zero speed, without the trial's initial-state noise; the feedback gains absorb
+that noise. Plans are cached by (start state, target), so repeated trials of one task cost one solve.
+``plan_from="observed"`` plans from the observed start state of every episode instead (replanning).
+When ``reset`` gets no ``info`` (e.g. through :meth:`predict` from SB3's ``evaluate_policy``), the
+observed state is used.
+
+Frame skip. With ``frame_skip = s > 1`` the env holds each action for s plant steps; the plan then has
+N = K / s steps of s · 2 ms (the internal model takes s MuJoCo steps with the control held and the cost is
+resampled with :meth:`ReachCost.with_timestep`).
+
+Files. :meth:`ILQGPolicy.save` writes one ``.npz`` (arrays ``xs``, ``us``, ``K`` plus a JSON metadata
+string: env id, arm, task, cost weights, model fingerprint, solver options, package versions, solve
+statistics), atomically (a temporary file renamed over the target, so an interrupted save never destroys
+an existing file). :meth:`ILQGPolicy.load` checks the file against the env it is given and raises
+``ValueError`` on a mismatch or a corrupt file.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import os
+import tempfile
+import time
+import zipfile
+from collections import OrderedDict
+from pathlib import Path
+
+import mujoco
+import numpy as np
+
+from ..cost import CostWeights, ReachCost
+from ..ilqg import ILQGConfig, Solution, solve
+from ..problem import InitLibrary, ReachProblem, make_problem, solve_multires
+from ..tasks import Target
+from .base import ObsLayout, PolicyBase
+
+#: Version of the ``.npz`` file layout written by :meth:`ILQGPolicy.save`.
+FILE_FORMAT = 1
+
+#: Options of the internal model that :class:`ILQGPolicy` passes to :class:`~wam_ofc_gym.dynamics.MujocoDynamics`.
+DYNAMICS_OPTIONS = ("coulomb_steepness", "mass_scale", "friction", "fd_eps")
+
+
+@dataclasses.dataclass(frozen=True)
+class Plan:
+    """One solved reach, as executed by :class:`ILQGPolicy`.
+
+    With N plan steps of ``dt`` seconds (N = K / frame_skip):
+
+    Attributes:
+        xs: (N+1, nx) nominal states x̄_k = (q rad, q̇ rad/s).
+        us: (N, nu) nominal torques ū_k, N m (within the actuator bounds).
+        K: (N, nu, nx) feedback gains L_k = [L_P L_D]_k (N m/rad, N m s/rad); rows of controls on a bound
+            are zero.
+        x0: (nx,) the start state the plan was solved from.
+        target: the task's :class:`~wam_ofc_gym.tasks.Target`.
+        dt: plan step, s. cost: total cost v* of the plan on the internal model.
+        stats: solve statistics (``iterations``, ``status``, ``converged``, ``solve_time`` s, and for a
+            multi-resolution solve ``coarse_iterations``, ``coarse_time``).
+        solution: the full :class:`~wam_ofc_gym.ilqg.Solution` (``None`` for a loaded plan).
+    """
+
+    xs: np.ndarray
+    us: np.ndarray
+    K: np.ndarray
+    x0: np.ndarray
+    target: Target
+    dt: float
+    cost: float
+    stats: dict
+    solution: Solution | None = None
+
+    @property
+    def N(self) -> int:
+        """Number of plan steps."""
+        return len(self.us)
+
+
+def _task_key(x0: np.ndarray, target: Target) -> tuple:
+    rot = None if target.rot is None else np.asarray(target.rot, dtype=float).tobytes()
+    return (np.asarray(x0, dtype=float).tobytes(), np.asarray(target.pos, dtype=float).tobytes(), rot)
+
+
+def model_fingerprint(model: mujoco.MjModel) -> str:
+    """A short hash of the model parameters a plan depends on (masses, inertias, frames, armature,
+    friction, joint and torque ranges, timestep)."""
+    h = hashlib.sha256()
+    for name in ("body_mass", "body_inertia", "body_ipos", "body_iquat", "body_pos", "body_quat", "dof_armature",
+                 "dof_damping", "dof_frictionloss", "jnt_range", "actuator_ctrlrange"):
+        h.update(np.ascontiguousarray(getattr(model, name), dtype=np.float64).round(12).tobytes())
+    h.update(np.float64(model.opt.timestep).tobytes())
+    return h.hexdigest()[:16]
+
+
+class ILQGPolicy(PolicyBase):
+    """ILQG reaching controller: plans at reset, applies u = ū_k + L_k (x − x̄_k) (eqs. 7-8) at each step.
+
+    Args:
+        env: a WAM reaching env (``gym.make``'d or raw); its plant model, cost weights, limits, horizon and
+            ``frame_skip`` define the planning problem.
+        config: an :class:`~wam_ofc_gym.ilqg.ILQGConfig`, or ``None`` (defaults); individual solver options
+            may also be given as keyword arguments (``max_iter=200``, ``tol=1e-5``, ...).
+        multires: solve coarse-then-fine (section IV-C, :func:`~wam_ofc_gym.problem.solve_multires`).
+        coarse_dt: coarse step of the multi-resolution solve, s (default 0.01: 160 steps for 1.6 s).
+        init: initial control sequence: ``"gravity"`` (the paper's g(q0) repeated) or ``"library"`` (warm
+            start from the nearest task solved so far by this policy, section IV-C; g(q0) for the first).
+        plan_from: ``"nominal"`` (default) or ``"observed"``: the start state to plan from (module note).
+        feedback: apply the gains L_k (``False``: open-loop ū_k only, an ablation).
+        dynamics: options of the internal model (``mass_scale``, ``friction``, ``coulomb_steepness``,
+            ``fd_eps``), e.g. ``{"mass_scale": 1.1}`` for a mismatched model.
+        cache_size: number of plans kept (least recently used dropped), >= 1.
+        verbose: print the solver's per-iteration log.
+
+    Attributes:
+        plan: the current episode's :class:`Plan` (after :meth:`reset`).
+        solution: ``plan.solution``, the solver's :class:`~wam_ofc_gym.ilqg.Solution` (``None`` for a
+            loaded plan).
+        config: the :class:`ILQGConfig` used. frame_skip: the env's frame skip. N: plan steps.
+    """
+
+    def __init__(
+        self,
+        env,
+        config: ILQGConfig | None = None,
+        *,
+        multires: bool = False,
+        coarse_dt: float = 0.01,
+        init: str = "gravity",
+        plan_from: str = "nominal",
+        feedback: bool = True,
+        dynamics: dict | None = None,
+        cache_size: int = 16,
+        verbose: bool = False,
+        **config_kwargs,
+    ):
+        u = env.unwrapped
+        if not (hasattr(u, "cost") and hasattr(u, "obs_slices")):
+            raise ValueError(f"env must be a WamReach env, got {type(u).__name__}")
+        if config is None:
+            config = ILQGConfig()
+        elif not isinstance(config, ILQGConfig):
+            raise ValueError(f"config must be an ILQGConfig or None, got {type(config).__name__}")
+        if config_kwargs:
+            names = {f.name for f in dataclasses.fields(ILQGConfig)}
+            unknown = sorted(set(config_kwargs) - names)
+            if unknown:
+                raise ValueError(f"unknown ILQGPolicy option(s) {unknown}; solver options are {sorted(names)}")
+            config = dataclasses.replace(config, **config_kwargs)
+        if init not in ("gravity", "library"):
+            raise ValueError(f"init must be 'gravity' or 'library', got {init!r}")
+        if plan_from not in ("nominal", "observed"):
+            raise ValueError(f"plan_from must be 'nominal' or 'observed', got {plan_from!r}")
+        dynamics = dict(dynamics or {})
+        bad = sorted(set(dynamics) - set(DYNAMICS_OPTIONS))
+        if bad:
+            raise ValueError(f"unknown dynamics option(s) {bad}; allowed: {list(DYNAMICS_OPTIONS)}")
+        if not isinstance(cache_size, (int, np.integer)) or cache_size < 1:
+            raise ValueError(f"cache_size must be an integer >= 1, got {cache_size!r}")
+        self.env = env
+        self.layout = ObsLayout.from_env(env)
+        self.config = config
+        self.multires = bool(multires)
+        self.coarse_dt = float(coarse_dt)
+        self.init = init
+        self.plan_from = plan_from
+        self.feedback = bool(feedback)
+        self.dynamics_options = dynamics
+        self.verbose = bool(verbose)
+        self.frame_skip = int(u.frame_skip)
+        self.horizon = int(u.horizon)
+        self.N = self.horizon // self.frame_skip
+        self.plan_dt = float(u.model.opt.timestep) * self.frame_skip
+        if self.multires:
+            ratio = self.coarse_dt / self.plan_dt
+            if not (self.coarse_dt > 0 and abs(ratio - round(ratio)) < 1e-9 and round(ratio) >= 1
+                    and self.N % int(round(ratio)) == 0):
+                raise ValueError(
+                    f"coarse_dt must be a multiple of the plan step ({self.plan_dt} s) dividing the "
+                    f"{self.horizon * float(u.model.opt.timestep)} s task, got {coarse_dt!r}"
+                )
+        self._low = u.model.actuator_ctrlrange[:, 0].copy()
+        self._high = u.model.actuator_ctrlrange[:, 1].copy()
+        self.nq, self.nu = int(u.model.nq), int(u.model.nu)
+        self._plans: OrderedDict = OrderedDict()
+        self._cache_size = int(cache_size)
+        self._library = InitLibrary()
+        self._problem: ReachProblem | None = None
+        self.plan: Plan | None = None
+
+    # ------------------------------------------------------------------ planning
+    @property
+    def solution(self) -> Solution | None:
+        """The current plan's solver :class:`~wam_ofc_gym.ilqg.Solution` (``None`` before reset / when loaded)."""
+        return None if self.plan is None else self.plan.solution
+
+    def problem_for(self, target: Target) -> ReachProblem:
+        """The planning problem for ``target``: the env's cost on the plan grid and the internal model."""
+        cost = self.env.unwrapped.cost.with_target(target)
+        if self._problem is None:
+            self._problem = make_problem(
+                self.env, cost, dt=self.plan_dt, substeps=self.frame_skip, **self.dynamics_options
+            )
+            return self._problem
+        if abs(cost.dt - self.plan_dt) > 1e-12:
+            cost = cost.with_timestep(self.plan_dt)
+        return ReachProblem(self._problem.dynamics, cost)
+
+    def solve(self, x0: np.ndarray, target: Target) -> Plan:
+        """Solve the reach from ``x0`` (nx,) (rad, rad/s) to ``target`` and return the :class:`Plan`
+        (also cached for episodes with the same start and target)."""
+        x0 = np.asarray(x0, dtype=float).copy()
+        if x0.shape != (2 * self.nq,) or not np.all(np.isfinite(x0)):
+            raise ValueError(f"x0 must be {2 * self.nq} finite numbers (q rad, q_dot rad/s), got {x0!r}")
+        key = _task_key(x0, target)
+        if key in self._plans:
+            self._plans.move_to_end(key)
+            return self._plans[key]
+        problem = self.problem_for(target)
+        us0 = None
+        if self.init == "library":
+            n = self.N if not self.multires else int(round(self.N * self.plan_dt / self.coarse_dt))
+            dt = self.plan_dt if not self.multires else self.coarse_dt
+            us0, _ = self._library.nearest(target, x0, n, dt)
+        t0 = time.perf_counter()
+        if self.multires:
+            res = solve_multires(problem, x0, us0, coarse_dt=self.coarse_dt, config=self.config, verbose=self.verbose)
+            sol = res.solution
+            stats = {"coarse_iterations": res.coarse_iterations, "coarse_time": res.coarse_time}
+            if self.init == "library":
+                self._library.add(target, x0, res.coarse.us, self.coarse_dt)
+        else:
+            sol = solve(problem, x0, problem.gravity_guess(x0) if us0 is None else us0, self.config,
+                        verbose=self.verbose)
+            stats = {}
+            if self.init == "library":
+                self._library.add(target, x0, sol.us, self.plan_dt)
+        stats.update(
+            iterations=int(sol.iterations), status=sol.status.name, converged=bool(sol.converged),
+            solve_time=time.perf_counter() - t0, warm_start=us0 is not None,
+        )
+        plan = Plan(xs=sol.xs, us=sol.us, K=sol.K, x0=x0, target=target, dt=self.plan_dt, cost=float(sol.cost),
+                    stats=stats, solution=sol)
+        self._store(key, plan)
+        return plan
+
+    def _store(self, key, plan: Plan) -> None:
+        self._plans[key] = plan
+        self._plans.move_to_end(key)
+        while len(self._plans) > self._cache_size:
+            self._plans.popitem(last=False)
+
+    def start_state(self, obs: np.ndarray, info: dict | None) -> np.ndarray:
+        """(nx,) the state to plan from (``plan_from``; see the module note), rad and rad/s."""
+        if self.plan_from == "nominal" and info and "q0" in info:
+            q0 = np.asarray(info["q0"], dtype=float)
+            return np.concatenate([q0, np.zeros(self.nq)])
+        return self.layout.state(np.asarray(obs, dtype=float))
+
+    # ------------------------------------------------------------------ Policy interface
+    def reset(self, obs: np.ndarray, info: dict | None = None) -> None:
+        """Plan (or reuse the cached plan of) this episode's reach from its start state to its target."""
+        obs = np.asarray(obs, dtype=float)
+        target = Target(pos=self.layout.target_pos(obs), rot=self.layout.target_rot(obs))
+        self.plan = self.solve(self.start_state(obs, info), target)
+        self._mark_reset(obs)
+
+    def act(self, obs: np.ndarray) -> np.ndarray:
+        """(nu,) torque ū_k + L_k (x − x̄_k) for the observation's step k, clipped to the bounds, N m."""
+        if self.plan is None:
+            raise RuntimeError("call reset(obs, info) before act(obs)")
+        obs = np.asarray(obs, dtype=float)
+        j = min(max(self.layout.step_index(obs) // self.frame_skip, 0), self.plan.N - 1)
+        u = self.plan.us[j]
+        if self.feedback:
+            u = u + self.plan.K[j] @ (self.layout.state(obs) - self.plan.xs[j])
+        return np.clip(u, self._low, self._high)
+
+    # ------------------------------------------------------------------ files
+    def metadata(self) -> dict:
+        """The JSON metadata :meth:`save` writes (and :meth:`load` checks) for the current plan."""
+        from .. import __version__
+
+        u = self.env.unwrapped
+        plan = self.plan
+        cost = u.cost
+        return {
+            "format": FILE_FORMAT,
+            "kind": "wam_ofc_gym.ILQGPolicy",
+            "env_id": None if u.spec is None else u.spec.id,
+            "dof": int(u.model.nv),
+            "orientation": plan.target.rot is not None,
+            "frame_skip": self.frame_skip,
+            "horizon": self.horizon,
+            "plan_dt": self.plan_dt,
+            "target_pos": plan.target.pos.tolist(),
+            "target_rot": None if plan.target.rot is None else np.asarray(plan.target.rot).tolist(),
+            "target_name": getattr(plan.target, "name", None),
+            "x0": plan.x0.tolist(),
+            "cost_weights": dataclasses.asdict(cost.weights),
+            "q_limits": np.stack([cost.q_min, cost.q_max], axis=1).tolist(),
+            "qd_limits": cost.qd_max.tolist(),
+            "model_fingerprint": model_fingerprint(u.model),
+            "dynamics": self.dynamics_options,
+            "feedback": self.feedback,
+            "solver": dataclasses.asdict(self.config),
+            "multires": self.multires,
+            "coarse_dt": self.coarse_dt,
+            "plan_cost": plan.cost,
+            "stats": plan.stats,
+            "versions": {"wam_ofc_gym": __version__, "mujoco": mujoco.__version__, "numpy": np.__version__},
+        }
+
+    def save(self, path) -> Path:
+        """Write the current plan and its metadata to ``path`` (``.npz`` appended if missing), atomically.
+
+        Returns the path written. Raises ``RuntimeError`` before the first :meth:`reset`.
+        """
+        if self.plan is None:
+            raise RuntimeError("nothing to save: call reset(obs, info) (which plans) first")
+        path = Path(path)
+        if path.suffix != ".npz":
+            path = path.with_name(path.name + ".npz")
+        path.parent.mkdir(parents=True, exist_ok=True)
+        meta = json.dumps(self.metadata(), sort_keys=True)
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+        try:
+            with os.fdopen(fd, "wb") as f:
+                np.savez(f, xs=self.plan.xs, us=self.plan.us, K=self.plan.K, metadata=np.array(meta))
+                f.flush()
+                os.fsync(f.fileno())
+            os.replace(tmp, path)
+        except BaseException:
+            if os.path.exists(tmp):
+                os.unlink(tmp)
+            raise
+        return path
+
+    @classmethod
+    def load(cls, path, env, **kwargs) -> "ILQGPolicy":
+        """Load a policy saved by :meth:`save` for ``env``.
+
+        The file's arm, task type, frame skip, horizon, cost weights, limits and model fingerprint must match
+        ``env`` (``ValueError`` names the first mismatch); a missing, truncated or foreign file is a
+        ``ValueError`` too. The stored plan serves episodes with the same start state and target; other
+        episodes are planned afresh with the stored solver options (``kwargs`` override them).
+        """
+        path = Path(path)
+        if not path.is_file():
+            raise ValueError(f"no ILQG policy file at {str(path)!r}")
+        try:
+            with np.load(path, allow_pickle=False) as z:
+                meta = json.loads(str(z["metadata"]))
+                xs, us, K = (np.array(z[n], dtype=float) for n in ("xs", "us", "K"))
+        except (OSError, KeyError, ValueError, zipfile.BadZipFile, json.JSONDecodeError, EOFError) as e:
+            raise ValueError(f"{str(path)!r} is not a readable ILQG policy file ({type(e).__name__}: {e})") from None
+        if not isinstance(meta, dict) or meta.get("kind") != "wam_ofc_gym.ILQGPolicy":
+            raise ValueError(f"{str(path)!r} is not an ILQG policy file (kind={meta.get('kind') if isinstance(meta, dict) else None!r})")
+        if meta.get("format") != FILE_FORMAT:
+            raise ValueError(f"{str(path)!r} has file format {meta.get('format')!r}; this version reads {FILE_FORMAT}")
+        u = env.unwrapped
+        cost = u.cost
+        expect = {
+            "dof": int(u.model.nv),
+            "frame_skip": int(u.frame_skip),
+            "horizon": int(u.horizon),
+            "cost_weights": dataclasses.asdict(cost.weights),
+            "qd_limits": cost.qd_max.tolist(),
+            "q_limits": np.stack([cost.q_min, cost.q_max], axis=1).tolist(),
+            "model_fingerprint": model_fingerprint(u.model),
+        }
+        for name, value in expect.items():
+            if meta.get(name) != value:
+                raise ValueError(f"{str(path)!r} does not match the env: {name} is {meta.get(name)!r} in the file, "
+                                 f"{value!r} in the env")
+        has_rot = u.cost.target.rot is not None
+        if bool(meta["orientation"]) != has_rot:
+            raise ValueError(f"{str(path)!r} does not match the env: orientation task {meta['orientation']} in the file, "
+                             f"{has_rot} in the env")
+        nx, nu, N = 2 * expect["dof"], expect["dof"], expect["horizon"] // expect["frame_skip"]
+        shapes = {"xs": (xs.shape, (N + 1, nx)), "us": (us.shape, (N, nu)), "K": (K.shape, (N, nu, nx))}
+        for name, (got, want) in shapes.items():
+            if got != want:
+                raise ValueError(f"{str(path)!r} is corrupt: {name} has shape {got}, expected {want}")
+        if not (np.all(np.isfinite(xs)) and np.all(np.isfinite(us)) and np.all(np.isfinite(K))):
+            raise ValueError(f"{str(path)!r} is corrupt: non-finite values in the plan")
+        solver = {k: v for k, v in meta.get("solver", {}).items() if k in {f.name for f in dataclasses.fields(ILQGConfig)}}
+        opts = dict(config=ILQGConfig(**solver), multires=meta.get("multires", False),
+                    coarse_dt=meta.get("coarse_dt", 0.01), dynamics=meta.get("dynamics") or {},
+                    feedback=meta.get("feedback", True))
+        opts.update(kwargs)
+        policy = cls(env, **opts)
+        rot = meta.get("target_rot")
+        target = Target(pos=np.array(meta["target_pos"], dtype=float), rot=None if rot is None else np.array(rot, dtype=float))
+        x0 = np.array(meta["x0"], dtype=float)
+        plan = Plan(xs=xs, us=us, K=K, x0=x0, target=target, dt=float(meta["plan_dt"]), cost=float(meta["plan_cost"]),
+                    stats=dict(meta.get("stats", {}), loaded_from=str(path)))
+        policy._store(_task_key(x0, target), plan)
+        policy.plan = plan
+        return policy
+
+
+__all__ = ["ILQGPolicy", "Plan", "model_fingerprint", "CostWeights"]

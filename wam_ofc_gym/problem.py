@@ -1,0 +1,282 @@
+"""The paper's reaching task as an optimal control problem for the generic solver (:mod:`wam_ofc_gym.ilqg`).
+
+:class:`ReachProblem` glues the planner's internal model (:class:`~wam_ofc_gym.dynamics.MujocoDynamics`,
+eqs. 4, 10, 11) to the reaching cost (:class:`~wam_ofc_gym.cost.ReachCost`, eqs. 3, 12-15) through the
+solver's ``Problem`` protocol. On top of it, the two speed-ups of section IV-C:
+
+* :func:`solve_multires`: solve on a coarse grid (Delta t = 0.01 s, 160 steps for the 1.6 s reach), resample
+  the plan to the fine grid (Delta t = 0.002 s, 800 steps) and refine there.
+* :class:`InitLibrary`: remember solved problems (target, controls) and warm-start a new target from its
+  nearest neighbour.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import mujoco
+import numpy as np
+
+from .cost import ReachCost
+from .dynamics import MujocoDynamics
+from .ilqg import ILQGConfig, Solution, solve
+from .model import gravity_compensation
+from .tasks import Target
+
+
+class ReachProblem:
+    """The reaching task (eqs. 3, 4, 10-15) in the solver's ``Problem`` protocol.
+
+    Args:
+        dynamics: the internal model; its planner step ``dynamics.step_dt`` must equal ``cost.dt``.
+        cost: the task's :class:`ReachCost`; the number of controls is ``N = cost.horizon``.
+
+    Attributes:
+        nx, nu, N: sizes (nx = 2 nv, nu = nv, N controls).
+        u_min, u_max: (nu,) torque bounds = the actuators' ``ctrlrange``, N m.
+        dt: planner step, s.
+    """
+
+    def __init__(self, dynamics: MujocoDynamics, cost: ReachCost):
+        if not isinstance(dynamics, MujocoDynamics):
+            raise ValueError(f"dynamics must be a MujocoDynamics, got {type(dynamics).__name__}")
+        if not isinstance(cost, ReachCost):
+            raise ValueError(f"cost must be a ReachCost, got {type(cost).__name__}")
+        if abs(dynamics.step_dt - cost.dt) > 1e-12:
+            raise ValueError(
+                f"the dynamics' step ({dynamics.step_dt} s = {dynamics.substeps} x {dynamics.dt} s) must equal "
+                f"the cost's dt ({cost.dt} s)"
+            )
+        if cost.nx != dynamics.nx or cost.nu != dynamics.nu:
+            raise ValueError(f"cost (nx={cost.nx}, nu={cost.nu}) and dynamics (nx={dynamics.nx}, nu={dynamics.nu}) differ")
+        self.dynamics = dynamics
+        self.cost_fn = cost
+        self.nx, self.nu, self.N = dynamics.nx, dynamics.nu, cost.horizon
+        self.u_min = dynamics.u_min.copy()
+        self.u_max = dynamics.u_max.copy()
+        self.dt = cost.dt
+
+    @property
+    def target(self) -> Target:
+        """The cost's target."""
+        return self.cost_fn.target
+
+    # -- Problem protocol
+    def rollout(self, x0: np.ndarray, us: np.ndarray) -> np.ndarray:
+        """Open-loop rollout on the internal model: x0 (nx,), us (N, nu) N m -> xs (N+1, nx)."""
+        return self.dynamics.rollout(x0, us)
+
+    def step(self, k: int, x: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """x_{k+1} = f(x_k, u_k) (time-invariant: ``k`` is unused)."""
+        return self.dynamics.step(x, u)
+
+    def linearize(self, xs: np.ndarray, us: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """A (N, nx, nx), B (N, nx, nu) of eq. 4 along (xs, us)."""
+        return self.dynamics.linearize(xs, us)
+
+    def cost(self, xs: np.ndarray, us: np.ndarray) -> float:
+        """Total cost v* (eq. 15), :meth:`ReachCost.total`."""
+        return self.cost_fn.total(xs, us)
+
+    def quadratize(self, xs: np.ndarray, us: np.ndarray):
+        """Cost derivatives (eqs. 5-6), :meth:`ReachCost.quadratize`."""
+        return self.cost_fn.quadratize(xs, us)
+
+    def rollout_closed_loop(self, x0, xs_ref, us_ref, K, k, alpha):
+        """u_t = clip(us_ref[t] + alpha k[t] + K[t] (x_t - xs_ref[t]), u_min, u_max) on the internal model.
+
+        Returns ``(xs (N+1, nx), us (N, nu))``.
+        """
+        return self.dynamics.rollout_closed_loop(x0, xs_ref, us_ref, K, k, alpha, self.u_min, self.u_max)
+
+    # -- helpers
+    def gravity_guess(self, x0: np.ndarray) -> np.ndarray:
+        """(N, nu) the paper's initial guess: g(q0) repeated (NOTES.md item 8), clipped to the bounds."""
+        g = gravity_compensation(self.dynamics.model, np.asarray(x0, dtype=float)[: self.dynamics.nq])
+        return np.tile(np.clip(g, self.u_min, self.u_max), (self.N, 1))
+
+
+def make_problem(
+    env_or_model,
+    cost: ReachCost | None = None,
+    *,
+    dt: float | None = None,
+    substeps: int = 1,
+    **dynamics_kwargs,
+) -> ReachProblem:
+    """Build a :class:`ReachProblem` from an env (wrapped or not) or a plant ``MjModel``.
+
+    Args:
+        env_or_model: a WamReach env (its plant model and, by default, its episode cost are used) or a
+            ``mujoco.MjModel`` (then ``cost`` is required).
+        cost: the task cost (default: ``env.unwrapped.cost``). If ``dt`` differs from ``cost.dt`` the cost is
+            resampled with :meth:`ReachCost.with_timestep` (same task duration).
+        dt: planner step, s (default ``cost.dt``). The coarse solve of section IV-C uses 0.01.
+        substeps: MuJoCo steps per planner step (the MuJoCo step is ``dt / substeps``); use the env's
+            ``frame_skip`` with ``dt = frame_skip * 0.002`` to plan in env steps.
+        **dynamics_kwargs: passed to :class:`MujocoDynamics` (``mass_scale``, ``friction``, ...).
+    """
+    if isinstance(env_or_model, mujoco.MjModel):
+        model = env_or_model
+        if cost is None:
+            raise ValueError("make_problem(model, cost): a cost is required when given a model")
+    elif hasattr(env_or_model, "unwrapped") and hasattr(env_or_model.unwrapped, "model"):
+        u = env_or_model.unwrapped
+        model = u.model
+        cost = u.cost if cost is None else cost
+    else:
+        raise ValueError(f"env_or_model must be a WamReach env or a mujoco.MjModel, got {type(env_or_model).__name__}")
+    if not isinstance(cost, ReachCost):
+        raise ValueError(f"cost must be a ReachCost, got {type(cost).__name__}")
+    dt = cost.dt if dt is None else float(dt)
+    if not (np.isfinite(dt) and dt > 0):
+        raise ValueError(f"dt must be > 0 s, got {dt!r}")
+    if abs(dt - cost.dt) > 1e-12:
+        cost = cost.with_timestep(dt)
+    dynamics = MujocoDynamics(model, dt=dt / substeps, substeps=substeps, **dynamics_kwargs)
+    return ReachProblem(dynamics, cost)
+
+
+# ------------------------------------------------------------------ section IV-C: multi-resolution
+def resample_controls(us: np.ndarray, n_fine: int, method: str = "zoh") -> np.ndarray:
+    """Resample a control sequence (N, nu) on a uniform grid to ``n_fine`` steps of the same duration.
+
+    ``method="zoh"`` (zero-order hold: each coarse control held for ``n_fine / N`` fine steps, exactly what
+    the coarse plan applies; needs ``N`` to divide ``n_fine``) or ``"linear"`` (linear interpolation between
+    the centres of the coarse intervals, held constant beyond the first/last centre).
+    """
+    us = np.asarray(us, dtype=float)
+    N = len(us)
+    if method == "zoh":
+        if n_fine % N:
+            raise ValueError(f"zoh resampling needs N ({N}) to divide n_fine ({n_fine})")
+        return np.repeat(us, n_fine // N, axis=0)
+    if method == "linear":
+        tc = (np.arange(N) + 0.5) / N
+        tf = (np.arange(n_fine) + 0.5) / n_fine
+        return np.stack([np.interp(tf, tc, us[:, i]) for i in range(us.shape[1])], axis=1)
+    raise ValueError(f"method must be 'zoh' or 'linear', got {method!r}")
+
+
+@dataclass(frozen=True)
+class MultiresResult:
+    """Result of :func:`solve_multires`.
+
+    Attributes:
+        solution: the refined fine-grid :class:`~wam_ofc_gym.ilqg.Solution`.
+        coarse: the coarse-grid solution.
+        coarse_iterations, fine_iterations: iteration counts of the two solves.
+        coarse_time, fine_time: wall-clock seconds of the two solves (the fine one includes resampling).
+    """
+
+    solution: Solution
+    coarse: Solution
+    coarse_iterations: int
+    fine_iterations: int
+    coarse_time: float
+    fine_time: float
+
+
+def solve_multires(
+    problem: ReachProblem,
+    x0: np.ndarray,
+    us_init: np.ndarray | None = None,
+    *,
+    coarse_dt: float = 0.01,
+    method: str = "zoh",
+    track: bool = True,
+    config: ILQGConfig = ILQGConfig(),
+    coarse_config: ILQGConfig | None = None,
+    verbose: bool = False,
+) -> MultiresResult:
+    """Multi-resolution solve (section IV-C): coarse solve at ``coarse_dt``, resample, refine on ``problem``.
+
+    The coarse problem has the same model options and task, with the cost resampled by
+    :meth:`ReachCost.with_timestep` and the internal model integrated with one Euler step of ``coarse_dt``.
+    Its controls are resampled to the fine grid with :func:`resample_controls` (``method``). With
+    ``track=True`` (default) the initial fine guess is the control actually applied when the fine model
+    tracks the coarse plan with the coarse feedback gains (u = u_bar + L (x - x_bar) with x_bar, L held over
+    each coarse interval): the coarse Euler model and the fine one differ slightly, and open-loop resampled
+    torques would drift away from the coarse trajectory over 1.6 s, costing refinement iterations.
+
+    Args:
+        problem: the fine-grid problem (e.g. Delta t = 0.002 s, N = 800).
+        x0: (nx,) start state. us_init: (N_coarse, nu) coarse initial guess (default g(q0) repeated).
+        coarse_dt: coarse step, s (must divide the task duration; a multiple of the fine step).
+        config / coarse_config: solver options of the refinement / coarse solve (default: ``config``).
+    """
+    dyn = problem.dynamics
+    ratio = coarse_dt / problem.dt
+    if not (coarse_dt > 0 and abs(ratio - round(ratio)) < 1e-9 and round(ratio) >= 1):
+        raise ValueError(f"coarse_dt ({coarse_dt} s) must be a positive multiple of the problem's dt ({problem.dt} s)")
+    ratio = int(round(ratio))
+    coarse_cost = problem.cost_fn.with_timestep(coarse_dt)
+    coarse = ReachProblem(dyn.with_timestep(coarse_dt), coarse_cost)
+    x0 = np.asarray(x0, dtype=float)
+    t0 = time.perf_counter()
+    us0 = coarse.gravity_guess(x0) if us_init is None else us_init
+    sol_c = solve(coarse, x0, us0, coarse_config or config, verbose=verbose)
+    t1 = time.perf_counter()
+    if track:
+        us_ref = resample_controls(sol_c.us, problem.N, method)
+        xs_ref = np.repeat(sol_c.xs[:-1], ratio, axis=0)
+        K = np.repeat(sol_c.K, ratio, axis=0)
+        _, us_fine = problem.rollout_closed_loop(x0, xs_ref, us_ref, K, np.zeros_like(us_ref), 0.0)
+    else:
+        us_fine = np.clip(resample_controls(sol_c.us, problem.N, method), problem.u_min, problem.u_max)
+    sol = solve(problem, x0, us_fine, config, verbose=verbose)
+    t2 = time.perf_counter()
+    return MultiresResult(sol, sol_c, sol_c.iterations, sol.iterations, t1 - t0, t2 - t1)
+
+
+# ------------------------------------------------------------------ section IV-C: initialisation library
+@dataclass
+class InitLibrary:
+    """Solved problems, for warm-starting a new target from its nearest neighbour (section IV-C).
+
+    Entries are (target position (3,) m, target rotation (3, 3) or None, start state x0 (nx,), controls
+    us (N, nu) N m, dt s). The distance between tasks is |p - p'| (m) + ``rot_scale`` |R - R'|_F (m per unit
+    of Frobenius norm) + ``x0_scale`` |x0 - x0'|; only entries with the same N, dt and nu are candidates.
+
+    Attributes:
+        rot_scale: weight of the orientation difference, m.
+        x0_scale: weight of the start-state difference, m per (rad, rad/s).
+    """
+
+    rot_scale: float = 0.1
+    x0_scale: float = 0.1
+    entries: list = field(default_factory=list)
+
+    def add(self, target: Target, x0: np.ndarray, us: np.ndarray, dt: float) -> None:
+        """Store a solved problem (copies the arrays)."""
+        us = np.array(us, dtype=float, copy=True)
+        if us.ndim != 2:
+            raise ValueError(f"us must have shape (N, nu), got {us.shape}")
+        rot = None if target.rot is None else np.array(target.rot, dtype=float)
+        self.entries.append((np.array(target.pos, dtype=float), rot, np.array(x0, dtype=float), us, float(dt)))
+
+    def __len__(self) -> int:
+        return len(self.entries)
+
+    def distance(self, entry, target: Target, x0: np.ndarray) -> float:
+        """Task distance of ``entry`` to (target, x0) (see the class docstring)."""
+        pos, rot, ex0, _, _ = entry
+        d = float(np.linalg.norm(pos - target.pos)) + self.x0_scale * float(np.linalg.norm(ex0 - x0))
+        if (rot is None) != (target.rot is None):
+            return np.inf
+        if rot is not None:
+            d += self.rot_scale * float(np.linalg.norm(rot - target.rot))
+        return d
+
+    def nearest(self, target: Target, x0: np.ndarray, N: int, dt: float):
+        """``(us (N, nu), distance)`` of the nearest compatible entry, or ``(None, inf)`` if there is none."""
+        x0 = np.asarray(x0, dtype=float)
+        best, best_d = None, np.inf
+        for e in self.entries:
+            if e[3].shape[0] != N or abs(e[4] - dt) > 1e-12 or e[2].shape != x0.shape:
+                continue
+            d = self.distance(e, target, x0)
+            if d < best_d:
+                best, best_d = e, d
+        return (None, np.inf) if best is None else (best[3].copy(), best_d)
