@@ -142,3 +142,43 @@ def test_control_outside_bounds_has_zero_B_column():
     _, Bb = dyn.linearize(x[None], u[None])
     _, Bi = dyn.linearize(x[None], (u - [0, 1, 0, 0])[None])
     np.testing.assert_allclose(Bb[0][:, 1], Bi[0][:, 1], rtol=1e-4)
+
+
+def _trajectory(dof, N, seed=0, **kwargs):
+    plant = load_model(dof)
+    dyn = MujocoDynamics(plant, **kwargs)
+    rng = np.random.default_rng(seed)
+    x0 = np.concatenate([rng.uniform(-0.5, 0.5, dof), 0.1 * rng.normal(size=dof)])
+    us = gravity_compensation(plant, x0[:dof]) + rng.normal(size=(N, dof))
+    return plant, dyn, dyn.rollout(x0, us), us
+
+
+@pytest.mark.parametrize("dof", [4, 7])
+def test_forward_differences_close_to_centred(dof):
+    plant, fwd, xs, us = _trajectory(dof, 40, fd_centered=False, threads=1)
+    cen = MujocoDynamics(plant, fd_centered=True, threads=1)
+    A, B = fwd.linearize(xs, us)
+    Ac, Bc = cen.linearize(xs, us)
+    # forward FD error ~ eps |f''|: far below what matters to the solver (A ~ I, B ~ dt / inertia)
+    np.testing.assert_allclose(A, Ac, atol=1e-5 * np.abs(Ac).max(), rtol=0)
+    np.testing.assert_allclose(B, Bc, atol=1e-6 * np.abs(Bc).max(), rtol=0)
+
+
+@pytest.mark.parametrize("substeps", [1, 2])
+def test_threaded_linearize_identical_to_serial(substeps):
+    plant, serial, xs, us = _trajectory(7, 150, seed=1, substeps=substeps, threads=1)
+    threaded = MujocoDynamics(plant, substeps=substeps, threads=2)
+    A1, B1 = serial.linearize(xs, us)
+    A2, B2 = threaded.linearize(xs, us)
+    np.testing.assert_array_equal(A1, A2)
+    np.testing.assert_array_equal(B1, B2)
+    A3, B3 = threaded.linearize(xs[:-1], us)  # repeated calls reuse the per-thread data
+    np.testing.assert_array_equal(A1, A3)
+    np.testing.assert_array_equal(B1, B3)
+
+
+def test_new_option_validation():
+    plant = load_model(4)
+    for kwargs in ({"threads": 0}, {"threads": 1.5}, {"fd_centered": "yes"}):
+        with pytest.raises(ValueError, match=next(iter(kwargs))):
+            MujocoDynamics(plant, **kwargs)

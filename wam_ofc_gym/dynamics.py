@@ -19,14 +19,27 @@ Discrete step (eq. 4): ``substeps`` MuJoCo steps of ``dt`` with the control held
 lasts ``dt * substeps`` seconds (``substeps = frame_skip`` matches one env step). State x = (q, q_dot)
 (nx = 2 nv; rad, rad/s), control u = joint torques (nu = nv; N m).
 
-Linearisation (A_k, B_k of eq. 4): ``mujoco.mjd_transitionFD`` (centred differences in C) per substep
+Linearisation (A_k, B_k of eq. 4): ``mujoco.mjd_transitionFD`` (forward differences in C by default,
+centred with ``fd_centered=True``) per substep
 holds ``qfrc_applied`` fixed, so it sees the damping but not the arctan friction; because
 ``qfrc_applied`` enters the dynamics exactly like the unit-gear motor force, the missing term is
 ``A[:, nv:] += B @ diag(-db_c/dq_dot)``, added analytically. Substeps are chained:
 A = A_s ... A_1, B = sum_j (A_s ... A_{j+1}) B_j.
+
+Speed (measured on the 7-DoF reach, N = 800): forward differences cost about half of centred ones
+(22 instead of 43 model evaluations per step) and differ from them by ~1e-7 in A (entries O(1)) and
+~1e-9 relative in B, far below anything the solver notices (same iterations, cost to 1e-6). The N steps
+are independent, so :meth:`MujocoDynamics.linearize` splits them into ``threads`` contiguous chunks with one
+``MjData`` per thread (MuJoCo's bindings release the GIL in ``mjd_transitionFD`` and ``mj_step``): about 1.4x
+on two idle cores, no gain when the other core is busy. The result is bitwise the same for any split.
+Rollouts use MuJoCo's own ``ctrlrange`` clamping instead of a per-step ``np.clip`` when the clip bounds are
+the actuator bounds (identical arithmetic).
 """
 
 from __future__ import annotations
+
+import os
+import threading
 
 import mujoco
 import numpy as np
@@ -51,13 +64,18 @@ class MujocoDynamics:
         friction: ``False`` drops the whole friction model b(q_dot) of eq. 10 (viscous and Coulomb).
         joint_limits: keep MuJoCo's joint-limit constraints (hard stops) in the model. Default ``False``:
             eq. 11 has none, and the stops make the dynamics non-smooth.
-        fd_eps: perturbation of the centred finite differences in :meth:`linearize`.
+        fd_eps: perturbation of the finite differences in :meth:`linearize` (rad, rad/s, N m).
+        fd_centered: centred instead of forward differences in :meth:`linearize` (2x the cost; forward
+            differences are accurate to ~1e-7 here, see the module docstring).
+        threads: threads of :meth:`linearize` (default ``min(2, os.cpu_count())``; 1 = serial). Horizons
+            shorter than 64 steps always run serially.
 
     Attributes:
         model, data: the model's own ``MjModel`` / ``MjData``.
         source_model: the model it was built from (kept to rebuild it at another step, not modified).
         nq, nv, nu, nx: sizes (nx = nq + nv).
         viscous: (nv,) B, N m s/rad. coulomb: (nv,) b_c, N m (both zero with ``friction=False``).
+        fd_eps, fd_centered, threads: the linearisation options above.
         step_dt: duration of one planner step, ``dt * substeps``, s.
         u_min, u_max: (nu,) actuator torque bounds (``ctrlrange``), N m.
     """
@@ -73,6 +91,8 @@ class MujocoDynamics:
         friction: bool = True,
         joint_limits: bool = False,
         fd_eps: float = 1e-6,
+        fd_centered: bool = False,
+        threads: int | None = None,
     ):
         if not isinstance(model, mujoco.MjModel):
             raise ValueError(f"model must be a mujoco.MjModel, got {type(model).__name__}")
@@ -89,6 +109,12 @@ class MujocoDynamics:
             raise ValueError(f"mass_scale must be > 0, got {mass_scale!r}")
         if not (np.isfinite(fd_eps) and 0 < fd_eps < 1e-2):
             raise ValueError(f"fd_eps must be in (0, 1e-2), got {fd_eps!r}")
+        if not isinstance(fd_centered, (bool, np.bool_)):
+            raise ValueError(f"fd_centered must be a bool, got {fd_centered!r}")
+        if threads is None:
+            threads = min(2, os.cpu_count() or 1)
+        if not isinstance(threads, (int, np.integer)) or isinstance(threads, bool) or threads < 1:
+            raise ValueError(f"threads must be None or an integer >= 1, got {threads!r}")
         dof = model.nv
         gear_ok = np.allclose(model.actuator_gear[:, 0], 1.0) and np.allclose(model.actuator_gear[:, 1:], 0.0)
         if not gear_ok or not np.array_equal(model.jnt_dofadr[model.actuator_trnid[:, 0]], np.arange(dof)):
@@ -141,6 +167,13 @@ class MujocoDynamics:
         self._has_coulomb = bool(np.any(coulomb))
         self._c = TWO_OVER_PI * coulomb  # b_c (2/pi)
         self.fd_eps = float(fd_eps)
+        self.fd_centered = bool(fd_centered)
+        self.threads = int(threads)
+        self._workers: list = []  # per-thread (MjData, Aj, Bj) of linearize, created on first use
+        # controls are clamped to ctrlrange by MuJoCo itself (identically to np.clip): rollouts with these
+        # bounds can skip the per-step clip
+        self._mj_clamps = not (m.opt.disableflags & int(mujoco.mjtDisableBit.mjDSBL_CLAMPCTRL)) and bool(
+            np.all(m.actuator_ctrllimited))
         self.u_min = m.actuator_ctrlrange[:, 0].copy()
         self.u_max = m.actuator_ctrlrange[:, 1].copy()
         self._Aj = np.zeros((self.nx, self.nx))
@@ -152,6 +185,7 @@ class MujocoDynamics:
         return MujocoDynamics(
             self.source_model, dt=dt, substeps=substeps, coulomb_steepness=self.steepness,
             mass_scale=self.mass_scale, friction=self.friction, joint_limits=self.joint_limits, fd_eps=self.fd_eps,
+            fd_centered=self.fd_centered, threads=self.threads,
         )
 
     # ------------------------------------------------------------------ eq. 10 (smooth Coulomb part)
@@ -260,21 +294,32 @@ class MujocoDynamics:
         N = len(us_ref)
         lo = self.u_min if u_min is None else np.asarray(u_min, dtype=float)
         hi = self.u_max if u_max is None else np.asarray(u_max, dtype=float)
+        K = np.asarray(K, dtype=float)
+        xs_ref = np.asarray(xs_ref, dtype=float)
         ff = us_ref + alpha * np.asarray(k, dtype=float)
+        # with the actuator bounds MuJoCo's own ctrl clamping is the clip (same min/max): clip once at the end
+        clip_each = not (self._mj_clamps and np.array_equal(lo, self.u_min) and np.array_equal(hi, self.u_max))
         nq, d = self.nq, self.data
         xs = np.empty((N + 1, self.nx))
         us = np.empty((N, self.nu))
         xs[0] = x0
         self._set_state(x0)
         x = xs[0]
+        dx = np.empty(self.nx)
+        matmul, subtract, clip, advance = np.matmul, np.subtract, np.clip, self._advance
         for t in range(N):
-            u = ff[t] + K[t] @ (x - xs_ref[t])
-            np.clip(u, lo, hi, out=u)
-            us[t] = u
-            self._advance(u)
+            u = us[t]
+            subtract(x, xs_ref[t], out=dx)
+            matmul(K[t], dx, out=u)
+            u += ff[t]
+            if clip_each:
+                clip(u, lo, hi, out=u)
+            advance(u)
             x = xs[t + 1]
             x[:nq] = d.qpos
             x[nq:] = d.qvel
+        if not clip_each:
+            np.clip(us, lo, hi, out=us)
         if self._diverged():  # an unstable rollout: report it as non-finite, never as a reset state
             xs[1:] = np.nan
         return xs, us
@@ -287,7 +332,8 @@ class MujocoDynamics:
             xs: (N+1, nx) or (N, nx) states (row N, if present, is ignored). us: (N, nu) N m.
 
         Returns:
-            ``(A (N, nx, nx), B (N, nx, nu))``. MuJoCo's centred FD (``mjd_transitionFD``) per substep plus
+            ``(A (N, nx, nx), B (N, nx, nu))``. MuJoCo's FD (``mjd_transitionFD``, forward or centred per
+            ``fd_centered``; steps split over ``threads`` threads) per substep plus
             the analytic derivative of the arctan Coulomb term; substeps chained. Each substep is evaluated
             on the model's own rollout from xs[k] (xs[k+1] is not used).
         """
@@ -296,27 +342,62 @@ class MujocoDynamics:
         xs = np.asarray(xs, dtype=float)
         if xs.ndim != 2 or xs.shape[0] < N or xs.shape[1] != self.nx:
             raise ValueError(f"xs must have shape ({N + 1}, {self.nx}) or ({N}, {self.nx}), got {xs.shape}")
-        m, d, nv, eps = self.model, self.data, self.nv, self.fd_eps
         A = np.empty((N, self.nx, self.nx))
         B = np.empty((N, self.nx, self.nu))
-        Aj, Bj = self._Aj, self._Bj
-        c, s = self._c, self.steepness
-        coul = self._has_coulomb
         # FD at the clamped control: at a bound MuJoCo differences one-sidedly inwards, so Bj is the
         # derivative w.r.t. a joint torque (what the friction correction needs); a control strictly outside
         # its range has no effect (MuJoCo clamps it), so its column of B is zeroed.
         uc = np.clip(us, self.u_min, self.u_max)
         inside = ((us >= self.u_min) & (us <= self.u_max)).astype(float)
-        for t in range(N):
-            self._set_state(xs[t])
+        n_threads = max(1, min(self.threads, N // 32))  # short horizons are not worth a thread
+        while len(self._workers) < n_threads:
+            self._workers.append(
+                (mujoco.MjData(self.model), np.zeros((self.nx, self.nx)), np.zeros((self.nx, self.nu))))
+        if n_threads == 1:
+            self._linearize_range(self._workers[0], xs, uc, inside, A, B, 0, N)
+            return A, B
+        # contiguous chunks, one MjData per thread (MuJoCo releases the GIL in mjd_transitionFD / mj_step);
+        # every step restarts from xs[t], so the result does not depend on the split
+        bounds = np.linspace(0, N, n_threads + 1).round().astype(int)
+        errors: list[BaseException] = []
+
+        def run(i):
+            try:
+                self._linearize_range(self._workers[i], xs, uc, inside, A, B, bounds[i], bounds[i + 1])
+            except BaseException as e:  # pragma: no cover - re-raised below
+                errors.append(e)
+
+        workers = [threading.Thread(target=run, args=(i,)) for i in range(1, n_threads)]
+        for w in workers:
+            w.start()
+        run(0)
+        for w in workers:
+            w.join()
+        if errors:  # pragma: no cover
+            raise errors[0]
+        return A, B
+
+    def _linearize_range(self, worker, xs, uc, inside, A, B, t0: int, t1: int) -> None:
+        """Fill A[t0:t1], B[t0:t1] of :meth:`linearize` with one worker's (MjData, Aj, Bj)."""
+        m, nq, nv, eps, centered = self.model, self.nq, self.nv, self.fd_eps, self.fd_centered
+        d, Aj, Bj = worker
+        c, s = self._c, self.steepness
+        coul = self._has_coulomb
+        for t in range(t0, t1):
+            d.qpos[:] = xs[t, :nq]
+            d.qvel[:] = xs[t, nq:]
+            d.time = 0.0
             d.ctrl[:] = uc[t]
             for j in range(self.substeps):
                 if coul:
                     qd = d.qvel.copy()
-                    d.qfrc_applied[:] = -c * np.arctan(s * qd)
-                mujoco.mjd_transitionFD(m, d, eps, True, Aj, Bj, None, None)
+                    sq = s * qd
+                    d.qfrc_applied[:] = -c * np.arctan(sq)
+                mujoco.mjd_transitionFD(m, d, eps, centered, Aj, Bj, None, None)
                 if coul:
-                    Aj[:, nv:] += Bj * (-c * s / (1.0 + (s * qd) ** 2))
+                    # d qfrc_applied / d q_dot (diagonal), which the FD (holding qfrc_applied) misses
+                    dfdv = -c * s / (1.0 + sq * sq)
+                    Aj[:, nv:] += Bj * dfdv
                 if j == 0:
                     A[t] = Aj
                     B[t] = Bj * inside[t]
@@ -325,4 +406,3 @@ class MujocoDynamics:
                     B[t] = Aj @ B[t] + Bj * inside[t]
                 if j + 1 < self.substeps:
                     mujoco.mj_step(m, d)
-        return A, B
