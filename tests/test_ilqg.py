@@ -507,6 +507,7 @@ def test_box_qp_special_cases():
         ("regularization", "tikhonov"),
         ("boxqp_max_iter", 0),
         ("refresh_gains", "yes"),
+        ("alpha_adaptive", 1),
     ],
 )
 def test_bad_config_raises_naming_field(field, value):
@@ -623,3 +624,23 @@ def test_max_iterations_and_verbose(capsys):
     assert not sol.gains_current
     out = capsys.readouterr().out
     assert sum(line.startswith("iter ") for line in out.splitlines()) == 3
+
+
+@pytest.mark.parametrize("u_lim", [np.inf, 4.0])
+def test_adaptive_line_search_reaches_the_same_optimum(u_lim):
+    """alpha_adaptive starts each line search one step above the last accepted one: same optimum."""
+    rng = np.random.default_rng(0)
+    prob = PendulumProblem(u_lim=u_lim)
+    x0 = np.array([0.0, 0.0])
+    us0 = 0.1 * rng.standard_normal((prob.N, 1))
+    ref = solve(prob, x0, us0, ILQGConfig(max_iter=300, tol=1e-10))
+    ada = solve(prob, x0, us0, ILQGConfig(max_iter=300, tol=1e-10, alpha_adaptive=True))
+    assert ref.converged and ada.converged
+    assert ada.cost == pytest.approx(ref.cost, rel=1e-4)
+    accepted = [lg for lg in ada.log if lg.accepted]
+    costs = [lg.cost for lg in accepted]
+    assert all(b <= a for a, b in zip(costs[:-1], costs[1:]))
+    # after an accepted step the next one is at most twice as long
+    for a, b in zip(ada.log[:-1], ada.log[1:]):
+        if a.accepted and b.accepted:
+            assert b.alpha <= 2 * a.alpha + 1e-15

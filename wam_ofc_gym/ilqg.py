@@ -45,7 +45,13 @@ function is ``Va = Ga^T Ha Ga`` with ``Ga = [[k, K], [1, 0], [0, I]]``.  The box
 unconstrained step violates a bound (if it does not, it is the exact solution of the box-QP).  For
 ``N = 800, nx = 14, nu = 7`` this is ~12 numpy/LAPACK calls per step; run ``python -m wam_ofc_gym.ilqg``
 for a timing.
+
+The line search is sequential (1, 1/2, ...; each trial one closed-loop rollout). ``alpha_adaptive=True``
+starts it one step above the last accepted step instead; it is off by default because it measured better on
+the 4-DoF reach (31 instead of 45 iterations, cost +0.05 %) but worse on the 7-DoF one (441 instead of 129
+iterations, cost +3 %): shorter accepted steps there slow the progress more than the saved rollouts gain.
 """
+
 
 from __future__ import annotations
 
@@ -405,6 +411,12 @@ class ILQGConfig:
     alpha_factor: float = 0.5
     """Line-search step decrease factor, in (0, 1)."""
 
+    alpha_adaptive: bool = False
+    """Start each line search one step above the previous accepted step (``alpha_prev / alpha_factor``,
+    capped at 1) instead of at 1: saves the rollouts of steps that were too long in the last iteration
+    (on the 7-DoF reach most accepted steps are < 0.1). The accepted step can then be shorter than the
+    longest acceptable one, but it may double every iteration."""
+
     z_min: float = 1e-4
     """Accept a step when ``actual / expected`` cost reduction exceeds ``z_min`` (and actual > 0); in [0, 1)."""
 
@@ -446,6 +458,7 @@ class ILQGConfig:
         check("alpha_factor", is_real(self.alpha_factor) and 0 < self.alpha_factor < 1, "in (0, 1)")
         check("z_min", is_real(self.z_min) and 0 <= self.z_min < 1, "in [0, 1)")
         check("refresh_gains", isinstance(self.refresh_gains, (bool, np.bool_)), "a bool")
+        check("alpha_adaptive", isinstance(self.alpha_adaptive, (bool, np.bool_)), "a bool")
 
     @property
     def alphas(self) -> tuple[float, ...]:
@@ -810,6 +823,7 @@ def solve(
 
     bw = _Backward(N, nx, nu, cfg)
     alphas = cfg.alphas
+    first_alpha = 0  # index into alphas where the next line search starts (alpha_adaptive)
     mu, dmu = float(cfg.mu_init), 1.0
     K = np.zeros((N, nu, nx))
     kff = np.zeros((N, nu))
@@ -881,7 +895,8 @@ def solve(
             K, kff, clamped, gains_current = K_new, k_new, bw.clamped.copy(), True
         else:
             t0 = time.perf_counter()
-            for a in alphas:
+            for ia in range(first_alpha, len(alphas)):
+                a = alphas[ia]
                 xs_n, us_n = forward(xs, us, K_new, k_new, a)
                 cost_n = _finite_cost(problem, xs_n, us_n)
                 actual = cost - cost_n
@@ -889,6 +904,8 @@ def solve(
                 z = actual / exp_a if exp_a > 0 else math.copysign(1.0, actual)
                 if actual > 0 and z > cfg.z_min:
                     accepted, alpha, reduction, expected = True, a, actual, exp_a
+                    if cfg.alpha_adaptive:
+                        first_alpha = max(ia - 1, 0)
                     break
             t_fwd = time.perf_counter() - t0
             K, kff, clamped = K_new, k_new, bw.clamped.copy()
@@ -902,6 +919,7 @@ def solve(
                     status = Status.CONVERGED_COST
             else:
                 gains_current = True
+                first_alpha = 0  # the next (more regularised) search tries every step again
                 if expected < cfg.tol * abs(cost) and mu <= cfg.grad_mu_max:
                     status = Status.CONVERGED_COST
                 else:

@@ -184,6 +184,7 @@ def solve_multires(
     us_init: np.ndarray | None = None,
     *,
     coarse_dt: float = 0.01,
+    coarse_substeps: int = 1,
     method: str = "zoh",
     track: bool = True,
     config: ILQGConfig = ILQGConfig(),
@@ -193,7 +194,20 @@ def solve_multires(
     """Multi-resolution solve (section IV-C): coarse solve at ``coarse_dt``, resample, refine on ``problem``.
 
     The coarse problem has the same model options and task, with the cost resampled by
-    :meth:`ReachCost.with_timestep` and the internal model integrated with one Euler step of ``coarse_dt``.
+    :meth:`ReachCost.with_timestep` and the internal model integrated with ``coarse_substeps`` MuJoCo Euler
+    steps of ``coarse_dt / coarse_substeps`` per coarse step (control held). One step (default) is the
+    paper's coarse model and the cheapest; it is stable for the 4-DoF arm but not for the 7-DoF wrist, whose
+    tiny inertias (down to 4e-4 kg m^2) make the explicit arctan friction (slope 2 b_c s / pi) and the
+    velocity-product terms diverge at 0.01 s (MuJoCo's "Nan, Inf or huge value in QACC"): the coarse rollouts
+    then come back non-finite, the coarse plan is poor and the refinement needs many iterations. Substeps make
+    the coarse model stabler at the cost of ``coarse_substeps`` FD linearisations per coarse step, but on
+    the 7-DoF reach (center, measured 2026-12-13) neither helped: 2 substeps of 0.005 s still diverge
+    (coarse solve REGULARIZATION_FAILED) and 5 substeps of 0.002 s (the fine model with the control held
+    10 ms) are stable but the coarse solve stops at a poor plan (cost 2.7e4 vs 189), after which the fine
+    solve needs ~220 iterations. Also tried and dropped: friction treated implicitly with its maximum slope
+    added to MuJoCo's implicit damping (stable, but it adds dt * slope of apparent inertia to every joint, a
+    large model error at 0.01 s). So the default stays the paper's single Euler step; for the 7-DoF arm a
+    plain fine solve (or a warm start, :class:`InitLibrary`) is currently faster than this function.
     Its controls are resampled to the fine grid with :func:`resample_controls` (``method``). With
     ``track=True`` (default) the initial fine guess is the control actually applied when the fine model
     tracks the coarse plan with the coarse feedback gains (u = u_bar + L (x - x_bar) with x_bar, L held over
@@ -204,6 +218,7 @@ def solve_multires(
         problem: the fine-grid problem (e.g. Delta t = 0.002 s, N = 800).
         x0: (nx,) start state. us_init: (N_coarse, nu) coarse initial guess (default g(q0) repeated).
         coarse_dt: coarse step, s (must divide the task duration; a multiple of the fine step).
+        coarse_substeps: MuJoCo steps per coarse step (integer >= 1), see above.
         config / coarse_config: solver options of the refinement / coarse solve (default: ``config``).
     """
     dyn = problem.dynamics
@@ -211,8 +226,10 @@ def solve_multires(
     if not (coarse_dt > 0 and abs(ratio - round(ratio)) < 1e-9 and round(ratio) >= 1):
         raise ValueError(f"coarse_dt ({coarse_dt} s) must be a positive multiple of the problem's dt ({problem.dt} s)")
     ratio = int(round(ratio))
+    if not isinstance(coarse_substeps, (int, np.integer)) or isinstance(coarse_substeps, bool) or coarse_substeps < 1:
+        raise ValueError(f"coarse_substeps must be an integer >= 1, got {coarse_substeps!r}")
     coarse_cost = problem.cost_fn.with_timestep(coarse_dt)
-    coarse = ReachProblem(dyn.with_timestep(coarse_dt), coarse_cost)
+    coarse = ReachProblem(dyn.with_timestep(coarse_dt / coarse_substeps, int(coarse_substeps)), coarse_cost)
     x0 = np.asarray(x0, dtype=float)
     t0 = time.perf_counter()
     us0 = coarse.gravity_guess(x0) if us_init is None else us_init
