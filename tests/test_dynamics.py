@@ -155,7 +155,9 @@ def _trajectory(dof, N, seed=0, **kwargs):
 
 @pytest.mark.parametrize("dof", [4, 7])
 def test_forward_differences_close_to_centred(dof):
-    plant, fwd, xs, us = _trajectory(dof, 40, fd_centered=False, threads=1)
+    plant, fwd, xs, us = _trajectory(dof, 40, threads=1)
+    assert not fwd.fd_centered  # the default at dt = 2 ms
+    assert fwd.with_timestep(0.01).fd_centered and not fwd.with_timestep(0.002, 5).fd_centered
     cen = MujocoDynamics(plant, fd_centered=True, threads=1)
     A, B = fwd.linearize(xs, us)
     Ac, Bc = cen.linearize(xs, us)

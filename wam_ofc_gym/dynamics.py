@@ -28,7 +28,10 @@ A = A_s ... A_1, B = sum_j (A_s ... A_{j+1}) B_j.
 
 Speed (measured on the 7-DoF reach, N = 800): forward differences cost about half of centred ones
 (22 instead of 43 model evaluations per step) and differ from them by ~1e-7 in A (entries O(1)) and
-~1e-9 relative in B, far below anything the solver notices (same iterations, cost to 1e-6). The N steps
+~1e-9 relative in B, far below anything the solver notices at dt = 2 ms (4-DoF center: same 45
+iterations, cost equal to 1e-8). At the coarse multi-resolution step (10 ms) they are not: the 4-DoF coarse
+solve took 29 + 20 fine iterations instead of 22 + 6, so ``fd_centered=None`` picks centred differences
+from 5 ms up. The N steps
 are independent, so :meth:`MujocoDynamics.linearize` splits them into ``threads`` contiguous chunks with one
 ``MjData`` per thread (MuJoCo's bindings release the GIL in ``mjd_transitionFD`` and ``mj_step``): about 1.4x
 on two idle cores, no gain when the other core is busy. The result is bitwise the same for any split.
@@ -47,6 +50,8 @@ import numpy as np
 from .model import load_model
 
 TWO_OVER_PI = 2.0 / np.pi
+FD_CENTERED_FROM_DT = 0.005
+"""MuJoCo step (s) from which ``fd_centered=None`` uses centred differences (forward ones below)."""
 
 
 class MujocoDynamics:
@@ -65,8 +70,9 @@ class MujocoDynamics:
         joint_limits: keep MuJoCo's joint-limit constraints (hard stops) in the model. Default ``False``:
             eq. 11 has none, and the stops make the dynamics non-smooth.
         fd_eps: perturbation of the finite differences in :meth:`linearize` (rad, rad/s, N m).
-        fd_centered: centred instead of forward differences in :meth:`linearize` (2x the cost; forward
-            differences are accurate to ~1e-7 here, see the module docstring).
+        fd_centered: centred (True) or forward (False) differences in :meth:`linearize`; ``None``
+            (default): forward for ``dt`` < :data:`FD_CENTERED_FROM_DT` (5 ms), centred above (see the module
+            docstring).
         threads: threads of :meth:`linearize` (default ``min(2, os.cpu_count())``; 1 = serial). Horizons
             shorter than 64 steps always run serially.
 
@@ -91,7 +97,7 @@ class MujocoDynamics:
         friction: bool = True,
         joint_limits: bool = False,
         fd_eps: float = 1e-6,
-        fd_centered: bool = False,
+        fd_centered: bool | None = None,
         threads: int | None = None,
     ):
         if not isinstance(model, mujoco.MjModel):
@@ -109,8 +115,8 @@ class MujocoDynamics:
             raise ValueError(f"mass_scale must be > 0, got {mass_scale!r}")
         if not (np.isfinite(fd_eps) and 0 < fd_eps < 1e-2):
             raise ValueError(f"fd_eps must be in (0, 1e-2), got {fd_eps!r}")
-        if not isinstance(fd_centered, (bool, np.bool_)):
-            raise ValueError(f"fd_centered must be a bool, got {fd_centered!r}")
+        if fd_centered is not None and not isinstance(fd_centered, (bool, np.bool_)):
+            raise ValueError(f"fd_centered must be None or a bool, got {fd_centered!r}")
         if threads is None:
             threads = min(2, os.cpu_count() or 1)
         if not isinstance(threads, (int, np.integer)) or isinstance(threads, bool) or threads < 1:
@@ -167,7 +173,9 @@ class MujocoDynamics:
         self._has_coulomb = bool(np.any(coulomb))
         self._c = TWO_OVER_PI * coulomb  # b_c (2/pi)
         self.fd_eps = float(fd_eps)
-        self.fd_centered = bool(fd_centered)
+        self._fd_centered_arg = fd_centered
+        # auto: forward differences at the fine step, centred ones from 5 ms up (see the module docstring)
+        self.fd_centered = bool(dt >= FD_CENTERED_FROM_DT) if fd_centered is None else bool(fd_centered)
         self.threads = int(threads)
         self._workers: list = []  # per-thread (MjData, Aj, Bj) of linearize, created on first use
         # controls are clamped to ctrlrange by MuJoCo itself (identically to np.clip): rollouts with these
@@ -185,7 +193,7 @@ class MujocoDynamics:
         return MujocoDynamics(
             self.source_model, dt=dt, substeps=substeps, coulomb_steepness=self.steepness,
             mass_scale=self.mass_scale, friction=self.friction, joint_limits=self.joint_limits, fd_eps=self.fd_eps,
-            fd_centered=self.fd_centered, threads=self.threads,
+            fd_centered=self._fd_centered_arg, threads=self.threads,
         )
 
     # ------------------------------------------------------------------ eq. 10 (smooth Coulomb part)
