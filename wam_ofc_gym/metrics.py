@@ -90,3 +90,29 @@ def aggregate(summaries) -> dict[str, dict[str, float]]:
         v = np.array([float(s[key]) for s in summaries])
         out[key] = {"mean": float(np.mean(v)), "std": float(np.std(v, ddof=1)) if len(v) > 1 else 0.0}
     return out
+
+
+def contact_profile(force: np.ndarray, dt: float, impact_window: float = 0.1) -> dict[str, float]:
+    """Contact-force numbers of the compliance study (Fig. 7) from a force trace.
+
+    Args:
+        force: (T,) arm-obstacle contact force per control step, N (``Trajectory.contact_force``).
+        dt: control step, s. impact_window: s after the first contact over which the impact force is taken.
+
+    Returns:
+        ``impact_force`` (peak within ``impact_window`` of the first contact, N; 0 without contact),
+        ``mean_contact_force`` (mean over the whole episode, N), ``contact_time`` (s in contact).
+    """
+    f = np.asarray(force, dtype=float)
+    if f.ndim != 1 or not (np.isfinite(dt) and dt > 0):
+        raise ValueError(f"force must be (T,) and dt > 0 s, got shape {f.shape}, dt={dt!r}")
+    touching = np.flatnonzero(f > 0)
+    if len(touching) == 0:
+        return {"impact_force": 0.0, "mean_contact_force": 0.0, "contact_time": 0.0}
+    k0 = touching[0]
+    n = max(1, int(round(impact_window / dt)))
+    return {
+        "impact_force": float(np.max(f[k0:k0 + n])),
+        "mean_contact_force": float(np.mean(f)),
+        "contact_time": float(len(touching) * dt),
+    }

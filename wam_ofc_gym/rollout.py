@@ -5,7 +5,7 @@ runs the same way; the result is a :class:`Trajectory`, which :func:`wam_ofc_gym
 into the paper's numbers.
 
 Trial variation (NOTES.md item 10): the paper reports mean +- std over 10 reaches on the real WAM, whose
-spread comes from the hardware. The simulation gets its own seeded variation, :data:`TRIAL_PERTURBATIONS`,
+spread comes from the hardware. The simulation gets its own seeded variation, :func:`trial_perturbations`,
 used by :func:`run_trials` unless told otherwise.
 """
 
@@ -19,23 +19,43 @@ import numpy as np
 
 from .envs.perturbation import Perturbations
 from .metrics import aggregate, summarize
+from .model import FRICTION_COULOMB
 from .tasks import Target
 
-#: Default trial-to-trial variation of the simulated "hardware" (every draw from the env's seeded generator):
-#:
-#: * ``qpos_noise_std = 0.005 rad``: the start posture is not repeatable exactly. The arm is brought to q0
-#:   and held there by gravity compensation against stiction (b_c ~ 1-2.6 N m, Table I), so it rests
-#:   anywhere in a band around q0 of a few mrad; 5 mrad on joints 1-2 moves the hand by ~3 mm (lever
-#:   ~0.55 m), small against the 0.73 m reach.
-#: * ``qvel_noise_std = 0.01 rad/s``: residual motion at the start (the arm is "at rest" only to within
-#:   encoder-differentiation noise at 500 Hz: one encoder count of the WAM's joint 1 (~4e-5 rad) per
-#:   2 ms step is 0.02 rad/s).
-#: * ``torque_noise_std = 0.2 N m`` per 2 ms step: unmodelled joint torques (torque ripple, cable drive
-#:   and friction variation), about 10 % of the Coulomb friction of the big joints.
-#:
-#: These are deliberately modest: the paper's ILQG spread over 10 trials is small (target error std
-#: 0.15-0.23 mm, energy std ~0.2 %).
-TRIAL_PERTURBATIONS = Perturbations(qpos_noise_std=0.005, qvel_noise_std=0.01, torque_noise_std=0.2)
+#: Fraction of each joint's Coulomb friction b_c (Table I) used as the std of the trial torque noise.
+TRIAL_TORQUE_NOISE_FRACTION = 0.1
+
+
+def trial_perturbations(dof: int) -> Perturbations:
+    """The default trial-to-trial variation of the simulated "hardware" for a ``dof``-joint arm (4 or 7).
+
+    Every draw comes from the env's seeded generator:
+
+    * ``qpos_noise_std = 0.005 rad``: the start posture is not repeatable exactly. The arm is brought to q0
+      and held there by gravity compensation against stiction (b_c ~ 1-2.6 N m, Table I), so it rests
+      anywhere in a band around q0 of a few mrad; 5 mrad on joints 1-2 moves the hand by ~3 mm (lever
+      ~0.55 m), small against the 0.73 m reach.
+    * ``qvel_noise_std = 0.01 rad/s``: residual motion at the start (the arm is "at rest" only to within
+      encoder-differentiation noise at 500 Hz: one encoder count of the WAM's joint 1 (~4e-5 rad) per
+      2 ms step is 0.02 rad/s).
+    * ``torque_noise_std = 0.1 b_c`` per joint and 2 ms step (0.25, 0.26, 0.20, 0.096 N m on joints 1-4;
+      0.032, 0.031, 0.0066 N m on the wrist): unmodelled joint torques (torque ripple, cable drive and
+      friction variation) in proportion to each joint's friction. A joint-independent std would swamp
+      the wrist, whose rotor inertia is 1/700 of the shoulder's.
+
+    These are deliberately modest: the paper's ILQG spread over 10 trials is small (target error std
+    0.15-0.23 mm, energy std ~0.2 %).
+    """
+    if dof not in (4, 7):
+        raise ValueError(f"dof must be 4 or 7, got {dof!r}")
+    return Perturbations(
+        qpos_noise_std=0.005, qvel_noise_std=0.01,
+        torque_noise_std=tuple(float(v) for v in TRIAL_TORQUE_NOISE_FRACTION * FRICTION_COULOMB[:dof]),
+    )
+
+
+#: The 4-DoF :func:`trial_perturbations` (kept for convenience); ``run_trials`` picks the arm's own.
+TRIAL_PERTURBATIONS = trial_perturbations(4)
 
 
 @dataclass(frozen=True)
@@ -172,7 +192,7 @@ def run_trials(
     policy,
     n_trials: int = 10,
     seed: int = 0,
-    perturbations: Perturbations | dict | None = TRIAL_PERTURBATIONS,
+    perturbations: Perturbations | dict | str | None = "trial",
     *,
     options: dict | None = None,
     env_kwargs: dict | None = None,
@@ -186,7 +206,8 @@ def run_trials(
             once (policies are reset at every episode).
         n_trials: number of episodes.
         seed: master seed; trial i resets with ``trial_seeds(seed, n_trials)[i]``.
-        perturbations: the trial variation (default :data:`TRIAL_PERTURBATIONS`); ``None`` for none.
+        perturbations: the trial variation: ``"trial"`` (default, :func:`trial_perturbations` of the env's
+            arm), a :class:`Perturbations` (or dict), or ``None`` for none.
             It is passed as the ``perturbations`` reset option, merged over any other perturbation fields
             given in ``options["perturbations"]`` (e.g. an obstacle).
         options: further reset options (``target``, ``q0``, ``perturbations``).
@@ -207,6 +228,10 @@ def run_trials(
             policy = policy(env)
         opts = dict(options or {})
         base = Perturbations.from_any(opts.get("perturbations"))
+        if isinstance(perturbations, str):
+            if perturbations != "trial":
+                raise ValueError(f"perturbations must be 'trial', a Perturbations, a dict or None, got {perturbations!r}")
+            perturbations = trial_perturbations(int(env.unwrapped.model.nv))
         if perturbations is not None:
             p = Perturbations.from_any(perturbations)
             base = replace(

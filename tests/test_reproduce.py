@@ -1,0 +1,84 @@
+"""``wam-ofc reproduce --quick`` end to end, and the other sub-commands on its saved policy."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from wam_ofc_gym.cli import main
+from wam_ofc_gym.metrics import contact_profile
+from wam_ofc_gym.reproduce import CONTROLLERS, gain_profile
+
+pytest.importorskip("matplotlib")
+
+FILES = ["results.json", "results.md", "fig4_limits.png", "fig5_trajectories.png", "fig6_comparison.png",
+         "table2_wam4.png", "fig7_compliance.png", "policies/wam4_center.npz"]
+
+
+@pytest.fixture(scope="module")
+def quick_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("results")
+    assert main(["reproduce", "--quick", "--out", str(out), "--no-progress"]) == 0
+    return out
+
+
+def test_quick_reproduce_writes_every_file(quick_run):
+    for name in FILES:
+        path = quick_run / name
+        assert path.is_file() and path.stat().st_size > 0, name
+    assert not list(quick_run.glob(".*.tmp"))
+    for png in quick_run.glob("*.png"):
+        assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_results_json_schema_and_values(quick_run):
+    res = json.loads((quick_run / "results.json").read_text())
+    row = res["tasks"]["wam4"]["center"]
+    assert set(row) == set(CONTROLLERS)
+    for ctrl in CONTROLLERS:
+        for metric in ("target_error_mm", "energy_abs", "total_cost", "joint_limit_violation"):
+            v = row[ctrl][metric]
+            assert set(v) == {"mean", "std"} and np.isfinite(v["mean"]) and v["std"] >= 0
+    # ILQG's executed accuracy and the paper's energy claim (c) > ILQG
+    assert row["ilqg"]["target_error_mm"]["mean"] < 10.0
+    assert row["min_jerk_c"]["energy_abs"]["mean"] > row["ilqg"]["energy_abs"]["mean"]
+    assert res["plans"]["wam4"]["center"]["converged"]
+    assert res["fig4"]["violation_without"] > res["fig4"]["violation_with"]
+    claims = {c["claim"]: c for c in res["claims"]}
+    assert len(claims) >= 6 and all(isinstance(c["held"], bool) for c in claims.values())
+    md = (quick_run / "results.md").read_text()
+    assert "7.576 ± 0.148" in md  # the paper's Table II number beside ours
+    assert "| center | ilqg |" in md
+
+
+def test_evaluate_and_compare_subcommands(quick_run, tmp_path, capsys):
+    policy = quick_run / "policies" / "wam4_center.npz"
+    assert main(["evaluate", str(policy), "--trials", "2"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["env_id"] == "WamReach4-v0" and out["metrics"]["target_error_mm"]["mean"] < 10.0
+    with pytest.raises(SystemExit, match="does not match"):
+        main(["evaluate", str(policy), "--env", "WamReach7-v0", "--trials", "1"])
+    with pytest.raises(SystemExit):
+        main(["compare", "--controllers", "ilqg,nonsense"])
+    with pytest.raises(SystemExit):
+        main(["reproduce", "--trials", "0"])
+
+
+def test_gain_profile_and_contact_profile_on_constructed_input():
+    N = 800
+    K = np.zeros((N, 2, 4))
+    K[:, 0, 0] = K[:, 1, 1] = np.r_[np.full(500, 1.0), np.linspace(1.0, 100.0, 300)]
+    K[:, 1, 0] = 5.0
+    g = gain_profile(K)
+    assert g["early_to_late"] == pytest.approx(0.01)
+    assert g["largest_offdiag"] == (2, 1)
+    assert g["diag_dominance"] == pytest.approx(np.mean(K[:, 0, 0]) / 5.0)
+    f = np.zeros(100)
+    f[40:60] = np.linspace(10, 1, 20)
+    f[90] = 50
+    c = contact_profile(f, 0.01, impact_window=0.1)
+    assert c["impact_force"] == 10 and c["contact_time"] == pytest.approx(0.21)
+    assert c["mean_contact_force"] == pytest.approx(f.mean())
+    assert contact_profile(np.zeros(5), 0.01)["impact_force"] == 0.0

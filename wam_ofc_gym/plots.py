@@ -1,0 +1,146 @@
+"""The paper's figures (4, 5, 6, 7-style compliance) from simulation records. Needs the ``[plot]`` extra.
+
+Every function takes plain arrays / :class:`~wam_ofc_gym.rollout.Trajectory` records and writes one PNG;
+nothing here runs a simulation.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+
+def _plt():
+    try:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+    except ImportError as e:  # pragma: no cover - depends on the install
+        raise ImportError('plots need matplotlib: pip install "wam-ofc-gym[plot]"') from e
+    return plt
+
+
+def fig4_limits(t: np.ndarray, q_without: np.ndarray, q_with: np.ndarray, q_limits: np.ndarray, path: Path, *, title: str = "") -> None:
+    """Fig. 4: planned joint trajectories without and with the limit terms P, V (eqs. 13-14).
+
+    Args:
+        t: (T+1,) time, s. q_without, q_with: (T+1, nq) joint angles, rad. q_limits: (nq, 2) stops, rad.
+    """
+    plt = _plt()
+    nq = q_with.shape[1]
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4), sharey=True)
+    colors = plt.cm.tab10(np.arange(nq))
+    for ax, q, name in ((axes[0], q_without, "without P(q), V(q̇)"), (axes[1], q_with, "with P(q), V(q̇)")):
+        for j in range(nq):
+            ax.plot(t, q[:, j], color=colors[j], label=f"joint {j + 1}")
+            for lim in q_limits[j]:
+                ax.axhline(lim, color=colors[j], ls=":", lw=0.8)
+        ax.set_title(name)
+        ax.set_xlabel("time [s]")
+    axes[0].set_ylabel("joint angle [rad] (dotted: stops)")
+    axes[1].legend(loc="best", fontsize=8)
+    fig.suptitle(title or "Fig. 4: ILQG plans without and with the joint-limit terms")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def fig5_trajectories(t_plan: np.ndarray, q_plan: np.ndarray, t_exec: np.ndarray, q_exec: list, K: np.ndarray, path: Path) -> None:
+    """Fig. 5: planned (dashed) vs executed (solid, one line per trial) joint angles, with the ILQG gains
+    shaded over time (light: position gain |L_P(j, j)|, dark: velocity gain |L_D(j, j)|, right axis).
+
+    Args:
+        t_plan: (N+1,) s. q_plan: (N+1, nq) rad. t_exec: (T+1,) s. q_exec: list of (T+1, nq) rad.
+        K: (N, nu, 2 nv) feedback gains L_k (N m/rad, N m s/rad).
+    """
+    plt = _plt()
+    nq = q_plan.shape[1]
+    fig, axes = plt.subplots(nq, 1, figsize=(8, 1.9 * nq + 0.6), sharex=True)
+    tk = t_plan[:-1]
+    for j, ax in enumerate(np.atleast_1d(axes)):
+        ax2 = ax.twinx()
+        ax2.fill_between(tk, 0, np.abs(K[:, j, j]), color="0.85", step="post", label="|L_P|")
+        ax2.fill_between(tk, 0, np.abs(K[:, j, nq + j]), color="0.6", step="post", label="|L_D|")
+        ax2.set_ylabel("gain", fontsize=8)
+        ax.set_zorder(ax2.get_zorder() + 1)
+        ax.patch.set_visible(False)
+        for q in q_exec:
+            ax.plot(t_exec, q[:, j], color="C0", lw=0.8, alpha=0.7)
+        ax.plot(t_plan, q_plan[:, j], "k--", lw=1.2)
+        ax.set_ylabel(f"q{j + 1} [rad]")
+    np.atleast_1d(axes)[-1].set_xlabel("time [s]")
+    fig.suptitle("Fig. 5: ILQG plan (dashed), executed trials (solid), gains (shaded)")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def fig6_comparison(labels: list, error_mm: list, error_std: list, energy: list, energy_std: list, path: Path,
+                    *, title: str = "Fig. 6: minimum jerk (a)-(d) vs ILQG, centre target") -> None:
+    """Fig. 6: target error (mm) and energy sum|u| (N m) per condition, mean +- std over trials."""
+    plt = _plt()
+    fig, (a, b) = plt.subplots(1, 2, figsize=(10, 3.8))
+    x = np.arange(len(labels))
+    a.bar(x, error_mm, yerr=error_std, color="C0", capsize=3)
+    b.bar(x, energy, yerr=energy_std, color="C1", capsize=3)
+    for ax, name in ((a, "target error [mm]"), (b, "energy Σ|u| [N·m]")):
+        ax.set_xticks(x, labels, rotation=20)
+        ax.set_ylabel(name)
+    fig.suptitle(title)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def fig7_compliance(t: np.ndarray, forces: dict, path: Path) -> None:
+    """Compliance study (in the spirit of Fig. 7): arm-obstacle contact force over time per controller.
+
+    Args:
+        t: (T,) s. forces: label -> list of (T,) contact-force traces, N (one per trial).
+    """
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(8, 3.8))
+    for i, (label, traces) in enumerate(forces.items()):
+        for n, f in enumerate(traces):
+            ax.plot(t, f, color=f"C{i}", lw=1.0, alpha=0.8, label=label if n == 0 else None)
+    ax.set_xlabel("time [s]")
+    ax.set_ylabel("contact force [N]")
+    ax.set_title("Compliance: contact force on a soft obstacle on the reach path")
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def table_figure(rows: dict, paper: dict, path: Path, *, title: str) -> None:
+    """Tables II-IV as bars: ILQG's simulated target error (mm) and energy (N m), mean +- std, beside the
+    paper's hardware numbers, per target (plus yaw/pitch/roll errors, rad, when present).
+
+    Args:
+        rows: target -> controller -> metric -> {"mean", "std"} (``results.json``'s task entry).
+        paper: target -> metric -> (mean, std) (:data:`wam_ofc_gym.reproduce.PAPER`'s task entry).
+    """
+    plt = _plt()
+    targets = list(rows)
+    metrics = ["target_error_mm", "energy_abs"]
+    if "yaw_error" in rows[targets[0]]["ilqg"]:
+        metrics += ["yaw_error", "pitch_error", "roll_error"]
+    names = {"target_error_mm": "target error [mm]", "energy_abs": "energy Σ|u| [N·m]", "yaw_error": "yaw error [rad]",
+             "pitch_error": "pitch error [rad]", "roll_error": "roll error [rad]"}
+    fig, axes = plt.subplots(1, len(metrics), figsize=(3.4 * len(metrics), 3.6))
+    x = np.arange(len(targets))
+    for ax, m in zip(np.atleast_1d(axes), metrics):
+        sim = [abs(rows[t]["ilqg"][m]["mean"]) for t in targets]
+        sim_s = [rows[t]["ilqg"][m]["std"] for t in targets]
+        pap = [paper.get(t, {}).get(m, (np.nan, np.nan)) for t in targets]
+        ax.bar(x - 0.2, sim, 0.4, yerr=sim_s, capsize=3, label="simulation", color="C0")
+        ax.bar(x + 0.2, [p[0] for p in pap], 0.4, yerr=[p[1] for p in pap], capsize=3, label="paper (hardware)", color="C7")
+        ax.set_xticks(x, targets)
+        ax.set_title(names[m], fontsize=9)
+    np.atleast_1d(axes)[0].legend(fontsize=8)
+    fig.suptitle(title)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)

@@ -1,0 +1,450 @@
+"""``wam-ofc reproduce``: the paper's section IV comparison in simulation, as tables, figures and claim checks.
+
+For every task and target (Table II: 4-DoF center/left/right; Table III: 7-DoF, same targets; Table IV:
+7-DoF with orientation, front/down) it
+
+1. plans the reach with ILQG (:class:`~wam_ofc_gym.policies.ilqg.ILQGPolicy`) from the nominal start at
+   rest, and saves the plan to ``DIR/policies/<task>_<target>.npz``;
+2. builds the minimum-jerk baselines (a)-(d) (eqs. 16-17) with ILQG's final posture as end posture and, for
+   (b)/(d), the maximum ILQG gains;
+3. runs every controller for N seeded trials on the plant (true Coulomb friction) with the trial variation
+   :func:`~wam_ofc_gym.rollout.trial_perturbations`, and reports each metric as mean +- std.
+
+It adds Fig. 4 (plans without/with the limit terms of eqs. 13-14), Fig. 5 (plan vs executed trials with
+the gains shaded), Fig. 6 (conditions (a)-(d) vs ILQG, center target), a compliance study in the spirit
+of Fig. 7 (a soft obstacle on the reach path, unknown to every controller), and checks the paper's
+claims numerically.
+
+Solver choice: the 4-DoF plans use the multi-resolution solve of section IV-C (coarse 10 ms, then 2 ms):
+from g(q0) at 2 ms the solver stalls for left/right in a worse basin (cost 119.9 against 97), which the
+coarse solve avoids. The 7-DoF plans are solved at 2 ms from g(q0) directly (the paper's procedure): the
+10 ms coarse model of the light wrist is unstable (see :func:`~wam_ofc_gym.problem.solve_multires`).
+Iteration counts are reported beside the paper's.
+
+Outputs (``DIR``): ``results.json``, ``results.md``, ``fig4_limits.png``, ``fig5_trajectories.png``,
+``fig6_comparison.png``, ``table2_wam4.png``, ``table3_wam7.png``, ``table4_wam7pose.png``,
+``fig7_compliance.png``, ``policies/*.npz``.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import platform
+import tempfile
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import gymnasium as gym
+import mujoco
+import numpy as np
+
+from .envs.perturbation import Obstacle, Perturbations
+from .ilqg import solve
+from .metrics import aggregate, contact_profile
+from .policies.ilqg import ILQGPolicy
+from .policies.min_jerk import CONDITIONS, condition_policy
+from .problem import make_problem, solve_multires
+from .rollout import run_trials, trial_perturbations
+
+#: Result keys of the controllers, in table order.
+CONTROLLERS = ("min_jerk_a", "min_jerk_b", "min_jerk_c", "min_jerk_d", "ilqg")
+
+#: The paper's hardware numbers (mean, std over 10 trials): target error mm, energy sum|u| N m, orientation
+#: errors rad, and ILQG iterations.
+PAPER = {
+    "wam4": {
+        "center": {"target_error_mm": (7.576, 0.148), "energy_abs": (8637.0, 15.0), "iterations": 63},
+        "left": {"target_error_mm": (9.707, 0.233), "energy_abs": (9746.0, 20.0), "iterations": 89},
+        "right": {"target_error_mm": (9.213, 0.273), "energy_abs": (8994.0, 31.0), "iterations": 68},
+    },
+    "wam7": {
+        "center": {"target_error_mm": (5.494, 0.150), "energy_abs": (16254.0, 23.0), "iterations": 74},
+        "left": {"target_error_mm": (6.891, 0.175), "energy_abs": (17690.0, 17.0), "iterations": 80},
+        "right": {"target_error_mm": (9.210, 0.156), "energy_abs": (16272.0, 21.0), "iterations": 71},
+    },
+    "wam7pose": {
+        "front": {"target_error_mm": (14.672, 0.501), "yaw_error": (0.0024, 0.0011), "pitch_error": (0.0014, 0.0011),
+                  "roll_error": (0.0013, 0.0005), "energy_abs": (12485.0, 43.1)},
+        "down": {"target_error_mm": (5.538, 0.329), "yaw_error": (0.0035, 0.0027), "pitch_error": (0.0019, 0.0012),
+                 "roll_error": (0.0064, 0.0053), "energy_abs": (13271.0, 677.0)},
+    },
+}
+
+
+@dataclass(frozen=True)
+class TaskSpec:
+    """One of the paper's experiments.
+
+    Attributes:
+        key: results key ("wam4", "wam7", "wam7pose"). env_id: the registered env. targets: target names.
+        table: the paper's table. multires: solve coarse-to-fine (section IV-C) or directly at 2 ms.
+    """
+
+    key: str
+    env_id: str
+    targets: tuple
+    table: str
+    multires: bool
+
+
+TASKS = {
+    "wam4": TaskSpec("wam4", "WamReach4-v0", ("center", "left", "right"), "II", True),
+    "wam7": TaskSpec("wam7", "WamReach7-v0", ("center", "left", "right"), "III", False),
+    "wam7pose": TaskSpec("wam7pose", "WamReach7Pose-v0", ("front", "down"), "IV", False),
+}
+
+#: The Fig. 4 task: a low target to the right, whose energy-optimal reach folds the elbow past its stop.
+FIG4_TARGET = (0.3, -0.3, -0.1)
+
+#: Velocity-gain cap of the minimum-jerk baselines (``MinJerkPolicy(damping_cap=...)``): D_j <= beta M_jj / dt.
+#: The printed factory gain D = 500 N m s/rad is unstable in the 2 ms zero-order-hold loop for the distal
+#: joints (D dt / M_jj ~ 13 > 2 for joint 4), which then chatter between the torque limits and spend 10-20x
+#: ILQG's energy: no fair baseline. beta = 1 (a dead-beat discrete velocity loop) is the largest stable-
+#: and-not-oscillating damping; set ``BASELINE_DAMPING_CAP = None`` for the literal numbers.
+BASELINE_DAMPING_CAP = 1.0
+
+#: The compliance study's obstacle: a soft ball on the 4-DoF reach path to the center target.
+COMPLIANCE_OBSTACLE = Obstacle()
+
+
+def _progress(total: int, enabled: bool):
+    if not enabled:
+        return None
+    from tqdm.auto import tqdm
+
+    return tqdm(total=total, desc="reproduce", unit="job")
+
+
+def _plan_summary(env, pol: ILQGPolicy) -> dict:
+    plan = pol.plan
+    nq = env.unwrapped.model.nq
+    err = float(np.linalg.norm(env.unwrapped.cost.ee_pos(plan.xs[-1][:nq]) - plan.target.pos))
+    out = {k: v for k, v in plan.stats.items()}
+    out.update(cost=plan.cost, planned_error_mm=1e3 * err)
+    return out
+
+
+def baseline(env, condition: str, plan):
+    """The minimum-jerk condition (a)-(d) for ``plan``'s task: ILQG's final posture as end posture, ILQG's
+    gains for (b)/(d), D capped by :data:`BASELINE_DAMPING_CAP`."""
+    nq = env.unwrapped.model.nq
+    return condition_policy(env, condition, ilqg_K=plan.K, q_end=plan.xs[-1][:nq], damping_cap=BASELINE_DAMPING_CAP)
+
+
+def gain_profile(K: np.ndarray) -> dict:
+    """Minimum-intervention and structure numbers of a gain sequence K (N, nu, 2 nq) (N m/rad, N m s/rad).
+
+    Returns ``norm`` (N,) the Frobenius norm |L_k| over time, ``early_to_late`` the ratio of the mean |L_k|
+    over the first 5/8 of the movement (k < 500 of 800, the paper's "about 500 time steps") to the peak over
+    the rest, ``LP_mean_abs`` (nq, nq) the time-averaged |L_P|, ``diag_dominance`` the ratio of the smallest
+    diagonal of it to the largest off-diagonal entry, and ``largest_offdiag`` the (row, col), 1-based, of the
+    largest off-diagonal entry.
+    """
+    N, nu, nx = K.shape
+    nq = nx // 2
+    norm = np.linalg.norm(K.reshape(N, -1), axis=1)
+    split = int(round(N * 5 / 8))
+    LP = np.mean(np.abs(K[:, :, :nq]), axis=0)
+    off = LP.copy()
+    np.fill_diagonal(off, 0.0)
+    i, j = np.unravel_index(np.argmax(off), off.shape)
+    return {
+        "norm": norm,
+        "early_to_late": float(np.mean(norm[:split]) / max(np.max(norm[split:]), 1e-300)),
+        "LP_mean_abs": LP,
+        "diag_dominance": float(np.min(np.diag(LP)) / max(np.max(off), 1e-300)),
+        "largest_offdiag": (int(i) + 1, int(j) + 1),
+    }
+
+
+def fig4_plans(seed: int = 0) -> dict:
+    """Fig. 4: the 4-DoF plan to :data:`FIG4_TARGET` without the limit terms (w_pb = w_vb = 0), then with
+    them (warm-started from the first, so the two differ by the limit terms alone).
+
+    Returns ``{"t" (N+1,) s, "q_without", "q_with" (N+1, 4) rad, "q_limits" (4, 2) rad, "violation_without",
+    "violation_with" (max excess over the stops, rad), "iterations"}``.
+    """
+    out: dict = {}
+    us_prev = None
+    for label, weights in (("without", {"w_pb": 0.0, "w_vb": 0.0}), ("with", None)):
+        env = gym.make("WamReach4-v0", cost_weights=weights)
+        env.reset(seed=seed, options={"target": list(FIG4_TARGET)})
+        x0 = env.unwrapped.state()
+        problem = make_problem(env)
+        sol = solve_multires(problem, x0).solution if us_prev is None else solve(problem, x0, us_prev)
+        us_prev = sol.us
+        c = env.unwrapped.cost
+        q = sol.xs[:, :4]
+        out[f"q_{label}"] = q
+        out[f"violation_{label}"] = float(np.max(np.maximum(q - c.q_max, 0) + np.maximum(c.q_min - q, 0)))
+        out[f"converged_{label}"] = bool(sol.converged)
+        out["q_limits"] = np.stack([c.q_min, c.q_max], axis=1)
+        out["t"] = np.arange(len(q)) * problem.dt
+        env.close()
+    return out
+
+
+def _fmt(mean: float, std: float, digits: int = 3) -> str:
+    return f"{mean:.{digits}f} ± {std:.{digits}f}"
+
+
+def _atomic_write_text(path: Path, text: str) -> None:
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    with os.fdopen(fd, "w") as f:
+        f.write(text)
+    os.replace(tmp, path)
+
+
+def reproduce(
+    out: str | os.PathLike = "results",
+    *,
+    quick: bool = False,
+    n_trials: int | None = None,
+    seed: int = 0,
+    tasks: tuple | None = None,
+    progress: bool = True,
+    plots: bool = True,
+) -> dict:
+    """Run the reproduction and write its files into ``out``; returns the results dict (also ``results.json``).
+
+    Args:
+        out: output directory (created).
+        quick: the reduced run (4-DoF center only, 3 trials, 2 compliance trials), under 2 minutes.
+        n_trials: trials per controller and target (default 10, the paper's; 3 with ``quick``).
+        seed: master seed of the trials (:func:`~wam_ofc_gym.rollout.trial_seeds`).
+        tasks: subset of :data:`TASKS` keys (default: all; ``("wam4",)`` with ``quick``).
+        progress: show a progress bar (tqdm).
+        plots: write the PNG figures (needs matplotlib, the ``[plot]`` extra).
+    """
+    t_start = time.perf_counter()
+    out = Path(out)
+    (out / "policies").mkdir(parents=True, exist_ok=True)
+    n_trials = (3 if quick else 10) if n_trials is None else int(n_trials)
+    if n_trials < 1:
+        raise ValueError(f"n_trials must be >= 1, got {n_trials}")
+    task_keys = tuple(tasks) if tasks is not None else (("wam4",) if quick else tuple(TASKS))
+    bad = [k for k in task_keys if k not in TASKS]
+    if bad:
+        raise ValueError(f"unknown task(s) {bad}; allowed: {list(TASKS)}")
+    jobs = [(k, t) for k in task_keys for t in (TASKS[k].targets[:1] if quick else TASKS[k].targets)]
+    n_comp = 2 if quick else n_trials
+    bar = _progress(len(jobs) + 2, progress)
+
+    results: dict = {
+        "meta": {
+            "quick": quick, "n_trials": n_trials, "seed": seed, "trial_perturbations": {
+                str(dof): {"qpos_noise_std": p.qpos_noise_std, "qvel_noise_std": p.qvel_noise_std,
+                           "torque_noise_std": list(p.torque_noise_std)}
+                for dof, p in ((d, trial_perturbations(d)) for d in (4, 7))},
+            "versions": {"mujoco": mujoco.__version__, "numpy": np.__version__, "python": platform.python_version()},
+        },
+        "tasks": {},
+        "plans": {},
+    }
+    keep: dict = {}
+    for key, target in jobs:
+        spec = TASKS[key]
+        env = gym.make(spec.env_id)
+        pol = ILQGPolicy(env, multires=spec.multires)
+        obs, info = env.reset(seed=seed, options={"target": target})
+        pol.reset(obs, info)
+        pol.save(out / "policies" / f"{key}_{target}.npz")
+        results["plans"].setdefault(key, {})[target] = _plan_summary(env, pol)
+        plan = pol.plan
+        nq = env.unwrapped.model.nq
+        row = {}
+        for ctrl in CONTROLLERS:
+            policy = pol if ctrl == "ilqg" else baseline(env, ctrl, plan)
+            res = run_trials(env, policy, n_trials=n_trials, seed=seed, options={"target": target})
+            row[ctrl] = res.aggregate()
+            if key == "wam4" and target == "center" and ctrl == "ilqg":
+                keep["fig5"] = (plan, res.trajectories)
+        results["tasks"].setdefault(key, {})[target] = row
+        env.close()
+        if bar is not None:
+            bar.update(1)
+
+    # Fig. 4
+    f4 = fig4_plans(seed)
+    results["fig4"] = {k: f4[k] for k in ("violation_without", "violation_with", "converged_without", "converged_with")}
+    results["fig4"]["target"] = list(FIG4_TARGET)
+    if bar is not None:
+        bar.update(1)
+
+    # compliance (Fig. 7 spirit): 4-DoF center, obstacle on the path
+    env = gym.make("WamReach4-v0")
+    pol = ILQGPolicy(env, multires=True)
+    obs, info = env.reset(seed=seed, options={"target": "center"})
+    pol.reset(obs, info)
+    plan = pol.plan
+    comp, traces = {}, {}
+    opts = {"target": "center", "perturbations": Perturbations(obstacle=COMPLIANCE_OBSTACLE)}
+    for ctrl in CONTROLLERS:
+        policy = pol if ctrl == "ilqg" else baseline(env, ctrl, plan)
+        res = run_trials(env, policy, n_trials=n_comp, seed=seed + 1, options=opts)
+        agg = res.aggregate()
+        extra = [contact_profile(tr.contact_force, tr.dt * tr.frame_skip) for tr in res.trajectories]
+        agg.update(aggregate(extra))
+        comp[ctrl] = agg
+        traces[ctrl] = [tr.contact_force for tr in res.trajectories]
+    env.close()
+    results["compliance"] = {"obstacle": {"pos": list(COMPLIANCE_OBSTACLE.pos), "radius": COMPLIANCE_OBSTACLE.radius,
+                                          "stiffness_time": COMPLIANCE_OBSTACLE.stiffness_time},
+                             "n_trials": n_comp, "controllers": comp}
+    if bar is not None:
+        bar.update(1)
+        bar.close()
+
+    # gains of the center plan (Fig. 5 claims)
+    if "fig5" in keep:
+        gp = gain_profile(keep["fig5"][0].K)
+        results["gains_center"] = {k: (v.tolist() if isinstance(v, np.ndarray) and k != "norm" else v)
+                                   for k, v in gp.items() if k != "norm"}
+    results["claims"] = check_claims(results)
+    results["meta"]["wall_time_s"] = time.perf_counter() - t_start
+
+    if plots:
+        from . import plots as P
+
+        if "fig5" in keep:
+            plan5, trajs = keep["fig5"]
+            P.fig5_trajectories(np.arange(plan5.N + 1) * plan5.dt, plan5.xs[:, :4], trajs[0].t,
+                                [tr.q for tr in trajs], plan5.K, out / "fig5_trajectories.png")
+        P.fig4_limits(f4["t"], f4["q_without"], f4["q_with"], f4["q_limits"], out / "fig4_limits.png")
+        for key in results["tasks"]:
+            center = "center" if "center" in results["tasks"][key] else next(iter(results["tasks"][key]))
+            row = results["tasks"][key][center]
+            labels = [c.replace("min_jerk_", "(") + (")" if c != "ilqg" else "") for c in CONTROLLERS]
+            args = ([row[c]["target_error_mm"]["mean"] for c in CONTROLLERS], [row[c]["target_error_mm"]["std"] for c in CONTROLLERS],
+                    [row[c]["energy_abs"]["mean"] for c in CONTROLLERS], [row[c]["energy_abs"]["std"] for c in CONTROLLERS])
+            if key == "wam4":
+                P.fig6_comparison(labels, *args, out / "fig6_comparison.png",
+                                  title=f"Fig. 6: minimum jerk (a)-(d) vs ILQG, 4-DoF, {center} target")
+            name = {"wam4": "table2_wam4.png", "wam7": "table3_wam7.png", "wam7pose": "table4_wam7pose.png"}[key]
+            P.table_figure(results["tasks"][key], PAPER[key], out / name,
+                           title=f"Table {TASKS[key].table} ({TASKS[key].env_id}): ILQG, simulation vs paper")
+        dt = 0.002
+        P.fig7_compliance(np.arange(1, len(traces["ilqg"][0]) + 1) * dt, traces, out / "fig7_compliance.png")
+
+    _atomic_write_text(out / "results.json", json.dumps(results, indent=1, sort_keys=True, default=float))
+    _atomic_write_text(out / "results.md", render_markdown(results))
+    return results
+
+
+def check_claims(results: dict) -> list:
+    """The paper's claims, checked on ``results``: a list of ``{"claim", "held", "detail"}``."""
+    claims = []
+    w4 = results["tasks"].get("wam4", {})
+    if w4:
+        ratios = {t: row["min_jerk_c"]["energy_abs"]["mean"] / row["ilqg"]["energy_abs"]["mean"] for t, row in w4.items()}
+        claims.append({
+            "claim": "ILQG uses less energy than the high-gain feed-forward minimum-jerk condition (c) (paper: (c) +25 %)",
+            "held": all(r > 1.0 for r in ratios.values()),
+            "detail": ", ".join(f"{t}: (c) uses {100 * (r - 1):+.1f} %" for t, r in ratios.items()),
+        })
+        acc = {t: row["min_jerk_c"]["target_error_mm"]["mean"] <= min(row[c]["target_error_mm"]["mean"] for c in CONTROLLERS)
+               for t, row in w4.items()}
+        claims.append({
+            "claim": "condition (c) is the most accurate (paper, Fig. 6)",
+            "held": all(acc.values()),
+            "detail": ", ".join(f"{t}: {'yes' if v else 'no'}" for t, v in acc.items()),
+        })
+    g = results.get("gains_center")
+    if g:
+        claims.append({
+            "claim": "ILQG gains are low for most of the movement and grow towards the end (minimum intervention)",
+            "held": g["early_to_late"] < 0.25,
+            "detail": f"mean |L_k| over k < 500 is {g['early_to_late']:.3f} of the peak over k >= 500 (criterion < 0.25)",
+        })
+        claims.append({
+            "claim": "L_P is diagonally dominant (center target)",
+            "held": g["diag_dominance"] > 1.0,
+            "detail": f"min diagonal / max off-diagonal entry of the time-averaged |L_P| = {g['diag_dominance']:.2f} "
+                      f"(criterion > 1); mean |L_P| = {np.round(np.asarray(g['LP_mean_abs']), 1).tolist()}",
+        })
+        claims.append({
+            "claim": "L_P couples joints 1 and 3 (center target)",
+            "held": tuple(sorted(g["largest_offdiag"])) == (1, 3),
+            "detail": f"largest off-diagonal entry of the time-averaged |L_P| at (row, col) = {tuple(g['largest_offdiag'])}",
+        })
+    f4 = results.get("fig4")
+    if f4:
+        claims.append({
+            "claim": "the limit terms of eqs. 13-14 prevent the joint-limit violation of Fig. 4",
+            "held": f4["violation_with"] < 0.2 * f4["violation_without"] and f4["violation_with"] < 0.035,
+            "detail": f"max excess over the stops: {f4['violation_without']:.4f} rad without, {f4['violation_with']:.4f} rad "
+                      f"with the terms (criterion: < 1/5 of it and < 2 deg; the paper's w_pb = 50 makes the penalty soft)",
+        })
+    comp = results.get("compliance", {}).get("controllers")
+    if comp:
+        for metric, what in (("impact_force", "impact force (peak within 0.1 s of first contact)"),
+                             ("mean_contact_force", "mean contact force over the episode"),
+                             ("peak_contact_force", "peak contact force over the whole episode")):
+            ilqg = comp["ilqg"][metric]["mean"]
+            high = {c: comp[c][metric]["mean"] for c in ("min_jerk_a", "min_jerk_c")}
+            claims.append({
+                "claim": f"ILQG's {what} on the obstacle is far below the high-gain conditions' (Fig. 7)",
+                "held": all(ilqg < 0.5 * v for v in high.values()),
+                "detail": f"ILQG {ilqg:.1f} N; " + ", ".join(f"{c} {v:.1f} N" for c, v in high.items()) + " (criterion: < half)",
+            })
+    return claims
+
+
+def render_markdown(results: dict) -> str:
+    """``results.md``: the tables beside the paper's numbers, the figures, and the claims."""
+    m = results["meta"]
+    lines = ["# wam-ofc-gym: the paper's section IV in simulation", "",
+             f"{m['n_trials']} trials per controller and target (seed {m['seed']}), trial variation "
+             f"{m['trial_perturbations']}; quick = {m['quick']}; wall time {m.get('wall_time_s', 0):.0f} s.",
+             "The paper's numbers are hardware measurements (10 trials on the real WAM); ours come from the MuJoCo "
+             "plant with true Coulomb friction. Energy = sum_k sum_i |u_k(i)| (N m), Fig. 6.",
+             f"Minimum-jerk baselines: velocity gain capped at {BASELINE_DAMPING_CAP} M_jj / dt per joint (the printed "
+             "D = 500 N m s/rad is unstable in the 2 ms loop for the distal joints; see reproduce.BASELINE_DAMPING_CAP).", ""]
+    for key, rows in results["tasks"].items():
+        spec = TASKS[key]
+        lines += [f"## Table {spec.table}: {spec.env_id}", "",
+                  "| target | controller | target error [mm] | paper [mm] | energy [N·m] | paper [N·m] | extra |",
+                  "|---|---|---|---|---|---|---|"]
+        for target, row in rows.items():
+            paper = PAPER[key].get(target, {})
+            for ctrl in CONTROLLERS:
+                a = row[ctrl]
+                pe = paper.get("target_error_mm") if ctrl == "ilqg" else None
+                pn = paper.get("energy_abs") if ctrl == "ilqg" else None
+                extra = ""
+                if "yaw_error" in a:
+                    extra = "ypr " + " / ".join(_fmt(a[n]["mean"], a[n]["std"], 4) for n in ("yaw_error", "pitch_error", "roll_error"))
+                    if ctrl == "ilqg" and "yaw_error" in paper:
+                        extra += " (paper " + " / ".join(f"{paper[n][0]:.4f}" for n in ("yaw_error", "pitch_error", "roll_error")) + ")"
+                lines.append(
+                    f"| {target} | {ctrl} | {_fmt(a['target_error_mm']['mean'], a['target_error_mm']['std'])} | "
+                    f"{_fmt(*pe) if pe else ''} | {a['energy_abs']['mean']:.0f} ± {a['energy_abs']['std']:.0f} | "
+                    f"{f'{pn[0]:.0f} ± {pn[1]:.0f}' if pn else ''} | {extra} |")
+        lines += ["", "ILQG plans (internal model):", "",
+                  "| target | iterations (coarse + fine) | paper iterations | solve time [s] | planned error [mm] | cost |",
+                  "|---|---|---|---|---|---|"]
+        for target, p in results["plans"].get(key, {}).items():
+            it = f"{p['coarse_iterations']} + {p['iterations']}" if "coarse_iterations" in p else f"{p['iterations']}"
+            lines.append(f"| {target} | {it} | {PAPER[key].get(target, {}).get('iterations', '')} | {p['solve_time']:.1f} | "
+                         f"{p['planned_error_mm']:.3f} | {p['cost']:.3f} |")
+        lines.append("")
+    comp = results.get("compliance")
+    if comp:
+        lines += ["## Compliance (in the spirit of Fig. 7): a soft obstacle on the 4-DoF reach to the center", "",
+                  f"Obstacle {comp['obstacle']}, unknown to every controller; {comp['n_trials']} trials.", "",
+                  "| controller | impact force [N] | mean force [N] | peak force [N] | target error [mm] | energy [N·m] |",
+                  "|---|---|---|---|---|---|"]
+        for ctrl, a in comp["controllers"].items():
+            lines.append(f"| {ctrl} | {_fmt(a['impact_force']['mean'], a['impact_force']['std'], 1)} | "
+                         f"{_fmt(a['mean_contact_force']['mean'], a['mean_contact_force']['std'], 1)} | "
+                         f"{_fmt(a['peak_contact_force']['mean'], a['peak_contact_force']['std'], 1)} | "
+                         f"{_fmt(a['target_error_mm']['mean'], a['target_error_mm']['std'], 1)} | {a['energy_abs']['mean']:.0f} |")
+        lines.append("")
+    lines += ["## The paper's claims", "", "| claim | held | measured |", "|---|---|---|"]
+    for c in results["claims"]:
+        lines.append(f"| {c['claim']} | {'yes' if c['held'] else '**no**'} | {c['detail']} |")
+    lines += ["", "Figures: fig4_limits.png, fig5_trajectories.png, fig6_comparison.png, table2_wam4.png, "
+              "table3_wam7.png, table4_wam7pose.png (those of the tasks run), fig7_compliance.png.", ""]
+    return "\n".join(lines)
