@@ -72,7 +72,7 @@ def test_gain_profile_and_contact_profile_on_constructed_input():
     K[:, 0, 0] = K[:, 1, 1] = np.r_[np.full(500, 1.0), np.linspace(1.0, 100.0, 300)]
     K[:, 1, 0] = 5.0
     g = gain_profile(K)
-    assert g["early_to_late"] == pytest.approx(0.01)
+    assert g["early_to_late"] == pytest.approx(np.sqrt(1 + 1 + 25) / np.sqrt(2 * 100**2 + 25))
     assert g["largest_offdiag"] == (2, 1)
     assert g["diag_dominance"] == pytest.approx(np.mean(K[:, 0, 0]) / 5.0)
     f = np.zeros(100)

@@ -59,7 +59,7 @@ def cmd_reproduce(a) -> int:
 
     tasks = None if a.tasks is None else tuple(t.strip() for t in a.tasks.split(",") if t.strip())
     res = reproduce(a.out, quick=a.quick, n_trials=a.trials, seed=a.seed, tasks=tasks, progress=not a.no_progress,
-                    plots=not a.no_plots)
+                    plots=not a.no_plots, rl_model=a.rl)
     print(f"wrote {Path(a.out) / 'results.json'} and {Path(a.out) / 'results.md'} "
           f"in {res['meta']['wall_time_s']:.0f} s")
     for c in res["claims"]:
@@ -169,6 +169,7 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--tasks", default=None, help="comma-separated subset of wam4,wam7,wam7pose")
     r.add_argument("--no-progress", action="store_true", help="no progress bar")
     r.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
+    r.add_argument("--rl", default=None, help="an SB3 agent .zip (train/) to add as the 'rl' controller")
     r.set_defaults(func=cmd_reproduce)
 
     s = sub.add_parser("solve", help="plan one reach with ILQG and save the policy (.npz)")

@@ -206,6 +206,7 @@ def reproduce(
     tasks: tuple | None = None,
     progress: bool = True,
     plots: bool = True,
+    rl_model: str | os.PathLike | None = None,
 ) -> dict:
     """Run the reproduction and write its files into ``out``; returns the results dict (also ``results.json``).
 
@@ -217,6 +218,8 @@ def reproduce(
         tasks: subset of :data:`TASKS` keys (default: all; ``("wam4",)`` with ``quick``).
         progress: show a progress bar (tqdm).
         plots: write the PNG figures (needs matplotlib, the ``[plot]`` extra).
+        rl_model: an SB3 agent saved by ``train/`` (``.zip`` with its sidecar): adds an ``"rl"`` controller
+            on the tasks of the env it was trained for (``ValueError`` if it fits none of them).
     """
     t_start = time.perf_counter()
     out = Path(out)
@@ -228,6 +231,13 @@ def reproduce(
     bad = [k for k in task_keys if k not in TASKS]
     if bad:
         raise ValueError(f"unknown task(s) {bad}; allowed: {list(TASKS)}")
+    rl_env_id = None
+    if rl_model is not None:
+        from .wrappers import RLEnvSpec
+
+        rl_env_id = RLEnvSpec.load(Path(rl_model)).env_id
+        if rl_env_id not in {TASKS[k].env_id for k in task_keys}:
+            raise ValueError(f"rl_model was trained on {rl_env_id!r}, which none of the tasks {list(task_keys)} uses")
     jobs = [(k, t) for k in task_keys for t in (TASKS[k].targets[:1] if quick else TASKS[k].targets)]
     n_comp = 2 if quick else n_trials
     bar = _progress(len(jobs) + 2, progress)
@@ -261,6 +271,11 @@ def reproduce(
             row[ctrl] = res.aggregate()
             if key == "wam4" and target == "center" and ctrl == "ilqg":
                 keep["fig5"] = (plan, res.trajectories)
+        if rl_env_id == spec.env_id:
+            from .policies.sb3 import SB3Policy
+
+            res = run_trials(env, SB3Policy.load(rl_model, env), n_trials=n_trials, seed=seed, options={"target": target})
+            row["rl"] = res.aggregate()
         results["tasks"].setdefault(key, {})[target] = row
         env.close()
         if bar is not None:
@@ -405,11 +420,11 @@ def render_markdown(results: dict) -> str:
     for key, rows in results["tasks"].items():
         spec = TASKS[key]
         lines += [f"## Table {spec.table}: {spec.env_id}", "",
-                  "| target | controller | target error [mm] | paper [mm] | energy [N·m] | paper [N·m] | extra |",
-                  "|---|---|---|---|---|---|---|"]
+                  "| target | controller | target error [mm] | paper [mm] | energy [N·m] | paper [N·m] | total cost v* | extra |",
+                  "|---|---|---|---|---|---|---|---|"]
         for target, row in rows.items():
             paper = PAPER[key].get(target, {})
-            for ctrl in CONTROLLERS:
+            for ctrl in CONTROLLERS + (("rl",) if "rl" in row else ()):
                 a = row[ctrl]
                 pe = paper.get("target_error_mm") if ctrl == "ilqg" else None
                 pn = paper.get("energy_abs") if ctrl == "ilqg" else None
@@ -421,7 +436,8 @@ def render_markdown(results: dict) -> str:
                 lines.append(
                     f"| {target} | {ctrl} | {_fmt(a['target_error_mm']['mean'], a['target_error_mm']['std'])} | "
                     f"{_fmt(*pe) if pe else ''} | {a['energy_abs']['mean']:.0f} ± {a['energy_abs']['std']:.0f} | "
-                    f"{f'{pn[0]:.0f} ± {pn[1]:.0f}' if pn else ''} | {extra} |")
+                    f"{f'{pn[0]:.0f} ± {pn[1]:.0f}' if pn else ''} | {_fmt(a['total_cost']['mean'], a['total_cost']['std'], 1)} | "
+                    f"{extra} |")
         lines += ["", "ILQG plans (internal model):", "",
                   "| target | iterations (coarse + fine) | paper iterations | solve time [s] | planned error [mm] | cost |",
                   "|---|---|---|---|---|---|"]
