@@ -62,10 +62,12 @@ def test_friction_correction_is_what_makes_A_right():
     np.testing.assert_allclose(A[0], An, atol=1e-6)
 
 
-def test_step_is_eq_10_friction_on_the_plant_rigid_body():
-    """One step of the internal model = plant without frictionloss + explicit arctan Coulomb torque."""
+@pytest.mark.parametrize("implicit", [False, True])
+def test_step_is_eq_10_friction_on_the_plant_rigid_body(implicit):
+    """One step of the internal model = plant without frictionloss + the arctan Coulomb torque of eq. 10,
+    explicit, or linearly implicit (damping B + c_s, applied f + c_s q_dot, c_s = -f'(q_dot))."""
     plant = load_model(4)
-    dyn = MujocoDynamics(plant)
+    dyn = MujocoDynamics(plant, implicit_friction=implicit)
     np.testing.assert_array_equal(dyn.viscous, FRICTION_VISCOUS[:4])
     np.testing.assert_array_equal(dyn.coulomb, FRICTION_COULOMB[:4])
     np.testing.assert_array_equal(dyn.model.body_mass[1:], plant.body_mass[1:6])
@@ -78,6 +80,10 @@ def test_step_is_eq_10_friction_on_the_plant_rigid_body():
     u = np.array([1.0, -20.0, 0.5, 3.0])
     d.qpos[:], d.qvel[:], d.ctrl[:] = x[:4], x[4:], u
     d.qfrc_applied[:] = -FRICTION_COULOMB[:4] * (2 / np.pi) * np.arctan(20.0 * x[4:])
+    if implicit:
+        cs = FRICTION_COULOMB[:4] * (2 / np.pi) * 20.0 / (1.0 + (20.0 * x[4:]) ** 2)
+        ref.dof_damping[:] += cs
+        d.qfrc_applied[:] += cs * x[4:]
     mujoco.mj_step(ref, d)
     np.testing.assert_allclose(dyn.step(x, u), np.concatenate([d.qpos, d.qvel]), rtol=0, atol=1e-15)
     # the smooth Coulomb torque opposes motion and saturates at b_c

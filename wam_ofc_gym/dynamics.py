@@ -41,6 +41,7 @@ the actuator bounds (identical arithmetic).
 
 from __future__ import annotations
 
+import copy
 import os
 import threading
 
@@ -99,6 +100,7 @@ class MujocoDynamics:
         fd_eps: float = 1e-6,
         fd_centered: bool | None = None,
         threads: int | None = None,
+        implicit_friction: bool = True,
     ):
         if not isinstance(model, mujoco.MjModel):
             raise ValueError(f"model must be a mujoco.MjModel, got {type(model).__name__}")
@@ -177,7 +179,10 @@ class MujocoDynamics:
         # auto: forward differences at the fine step, centred ones from 5 ms up (see the module docstring)
         self.fd_centered = bool(dt >= FD_CENTERED_FROM_DT) if fd_centered is None else bool(fd_centered)
         self.threads = int(threads)
-        self._workers: list = []  # per-thread (MjData, Aj, Bj) of linearize, created on first use
+        if not isinstance(implicit_friction, (bool, np.bool_)):
+            raise ValueError(f"implicit_friction must be a bool, got {implicit_friction!r}")
+        self.implicit_friction = bool(implicit_friction) and self._has_coulomb
+        self._workers: list = []  # per-thread (MjModel, MjData, Aj, Bj) of linearize, created on first use
         # controls are clamped to ctrlrange by MuJoCo itself (identically to np.clip): rollouts with these
         # bounds can skip the per-step clip
         self._mj_clamps = not (m.opt.disableflags & int(mujoco.mjtDisableBit.mjDSBL_CLAMPCTRL)) and bool(
@@ -193,7 +198,7 @@ class MujocoDynamics:
         return MujocoDynamics(
             self.source_model, dt=dt, substeps=substeps, coulomb_steepness=self.steepness,
             mass_scale=self.mass_scale, friction=self.friction, joint_limits=self.joint_limits, fd_eps=self.fd_eps,
-            fd_centered=self._fd_centered_arg, threads=self.threads,
+            fd_centered=self._fd_centered_arg, threads=self.threads, implicit_friction=self.implicit_friction,
         )
 
     # ------------------------------------------------------------------ eq. 10 (smooth Coulomb part)
@@ -224,7 +229,12 @@ class MujocoDynamics:
         """Apply u for ``substeps`` MuJoCo steps from the current state of ``self.data``."""
         m, d = self.model, self.data
         d.ctrl[:] = u
-        if self._has_coulomb:
+        if self.implicit_friction:
+            for _ in range(self.substeps):
+                self._prepare_friction(m, d)
+                mujoco.mj_step(m, d)
+            m.dof_damping[:] = self.viscous
+        elif self._has_coulomb:
             c, s = self._c, self.steepness
             for _ in range(self.substeps):
                 d.qfrc_applied[:] = -c * np.arctan(s * d.qvel)
@@ -232,6 +242,25 @@ class MujocoDynamics:
         else:
             for _ in range(self.substeps):
                 mujoco.mj_step(m, d)
+
+    def _prepare_friction(self, m: mujoco.MjModel, d: mujoco.MjData):
+        """Set up one MuJoCo step with the arctan Coulomb friction of eq. 10 treated linearly implicitly.
+
+        With f(q_dot) = -b_c (2/pi) arctan(s q_dot) and its slope -c_s(q_dot) (c_s >= 0), the step uses
+        f(q_dot_k) + f'(q_dot_k) (q_dot_{k+1} - q_dot_k): MuJoCo's Euler integrator treats ``dof_damping``
+        implicitly, so ``dof_damping = B + c_s`` and ``qfrc_applied = f + c_s q_dot_k`` give exactly that.
+        An explicit f is unstable where dt c_s / M_jj > 2: at rest c_s = b_c (2/pi) s, 0.84 N m s/rad for the
+        wrist's joint 7 (M_77 ~ 4e-4 kg m^2, ratio 4.4), which made ILQG's velocity gains on the wrist
+        positive (cancelling a spurious oscillation of the model) and unstable on the plant.
+
+        Returns ``(q_dot_k, s q_dot_k, c_s)`` (nv,) each, for :meth:`linearize`.
+        """
+        qd = d.qvel.copy()
+        sq = self.steepness * qd
+        cs = self._c * self.steepness / (1.0 + sq * sq)
+        m.dof_damping[:] = self.viscous + cs
+        d.qfrc_applied[:] = -self._c * np.arctan(sq) + cs * qd
+        return qd, sq, cs
 
     def _check_x(self, x, name="x") -> np.ndarray:
         x = np.asarray(x, dtype=float)
@@ -359,8 +388,9 @@ class MujocoDynamics:
         inside = ((us >= self.u_min) & (us <= self.u_max)).astype(float)
         n_threads = max(1, min(self.threads, N // 32))  # short horizons are not worth a thread
         while len(self._workers) < n_threads:
-            self._workers.append(
-                (mujoco.MjData(self.model), np.zeros((self.nx, self.nx)), np.zeros((self.nx, self.nu))))
+            # each worker owns a model copy: the implicit friction sets dof_damping per step
+            wm = copy.deepcopy(self.model)
+            self._workers.append((wm, mujoco.MjData(wm), np.zeros((self.nx, self.nx)), np.zeros((self.nx, self.nu))))
         if n_threads == 1:
             self._linearize_range(self._workers[0], xs, uc, inside, A, B, 0, N)
             return A, B
@@ -387,22 +417,34 @@ class MujocoDynamics:
 
     def _linearize_range(self, worker, xs, uc, inside, A, B, t0: int, t1: int) -> None:
         """Fill A[t0:t1], B[t0:t1] of :meth:`linearize` with one worker's (MjData, Aj, Bj)."""
-        m, nq, nv, eps, centered = self.model, self.nq, self.nv, self.fd_eps, self.fd_centered
-        d, Aj, Bj = worker
+        nq, nv, eps, centered = self.nq, self.nv, self.fd_eps, self.fd_centered
+        m, d, Aj, Bj = worker
         c, s = self._c, self.steepness
         coul = self._has_coulomb
+        implicit = self.implicit_friction
+        stepped = False
         for t in range(t0, t1):
             d.qpos[:] = xs[t, :nq]
             d.qvel[:] = xs[t, nq:]
             d.time = 0.0
             d.ctrl[:] = uc[t]
             for j in range(self.substeps):
-                if coul:
+                stepped = False
+                if implicit:
+                    qd, sq, cs = self._prepare_friction(m, d)
+                elif coul:
                     qd = d.qvel.copy()
                     sq = s * qd
                     d.qfrc_applied[:] = -c * np.arctan(sq)
                 mujoco.mjd_transitionFD(m, d, eps, centered, Aj, Bj, None, None)
-                if coul:
+                if implicit:
+                    # the FD holds dof_damping = B + c_s(q_dot_k) and qfrc_applied fixed; their dependence on
+                    # q_dot_k adds -B_j c_s'(q_dot_k,j) (q_dot_{k+1,j} - q_dot_{k,j}) to column q_dot_j
+                    mujoco.mj_step(m, d)
+                    stepped = True
+                    dcs = -2.0 * c * s * s * sq / (1.0 + sq * sq) ** 2
+                    Aj[:, nv:] -= Bj * (dcs * (d.qvel - qd))
+                elif coul:
                     # d qfrc_applied / d q_dot (diagonal), which the FD (holding qfrc_applied) misses
                     dfdv = -c * s / (1.0 + sq * sq)
                     Aj[:, nv:] += Bj * dfdv
@@ -412,5 +454,5 @@ class MujocoDynamics:
                 else:
                     A[t] = Aj @ A[t]
                     B[t] = Aj @ B[t] + Bj * inside[t]
-                if j + 1 < self.substeps:
+                if j + 1 < self.substeps and not stepped:
                     mujoco.mj_step(m, d)

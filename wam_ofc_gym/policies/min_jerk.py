@@ -257,13 +257,19 @@ def inverse_dynamics(dynamics: MujocoDynamics, q: np.ndarray, qd: np.ndarray, qd
     m.opt.enableflags |= int(mujoco.mjtEnableBit.mjENBL_INVDISCRETE)
     d = mujoco.MjData(m)
     tau = np.empty((len(q), m.nu))
+    # with the linearly implicit friction of the planner's step (MujocoDynamics._prepare_friction) the slope
+    # c_s = -f'(q_dot_k) joins the implicit damping and its explicit part c_s q_dot_k is added back
+    implicit = bool(getattr(dynamics, "implicit_friction", False))
     for k in range(len(q)):
         d.qpos[:] = q[k]
         d.qvel[:] = qd[k]
         d.qacc[:] = qdd[k]
         d.qfrc_applied[:] = 0.0
+        if implicit:
+            cs = -dynamics.coulomb_derivative(qd[k])
+            m.dof_damping[:] = dynamics.viscous + cs
         mujoco.mj_inverse(m, d)
-        tau[k] = d.qfrc_inverse
+        tau[k] = d.qfrc_inverse - (cs * qd[k] if implicit else 0.0)
     return tau - dynamics.coulomb_force(qd)
 
 
