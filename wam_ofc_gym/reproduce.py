@@ -419,7 +419,11 @@ def render_markdown(results: dict) -> str:
              "D = 500 N m s/rad is unstable in the 2 ms loop for the distal joints; see reproduce.BASELINE_DAMPING_CAP).", ""]
     for key, rows in results["tasks"].items():
         spec = TASKS[key]
-        lines += [f"## Table {spec.table}: {spec.env_id}", "",
+        note = ([] if spec.env_id == "WamReach4-v0" else
+                ["Baselines on the 7-DoF arm: the printed P = 2000 N m/rad is unstable for the light wrist in the 2 ms "
+                 "loop (P dt^2 / M_77 ~ 21), so their rows are dominated by wrist chatter; the paper compares "
+                 "baselines on the 4-DoF arm only.", ""])
+        lines += [f"## Table {spec.table}: {spec.env_id}", "", *note,
                   "| target | controller | target error [mm] | paper [mm] | energy [N·m] | paper [N·m] | total cost v* | extra |",
                   "|---|---|---|---|---|---|---|---|"]
         for target, row in rows.items():
