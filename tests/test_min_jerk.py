@@ -244,3 +244,29 @@ def test_pose_task_ik_end_posture():
     assert pol.ik_result.converged and pol.ik_result.rot_error < 1e-3
     assert np.linalg.norm(tr.ee_pos[-1] - tr.target.pos) < 5e-3
     assert np.linalg.norm(tr.ee_rot[-1] - tr.target.rot) < 2e-2
+
+
+def test_stiffness_cap_binds_on_the_7dof_wrist_only():
+    """P = 2000 is unstable on the light wrist (P dt^2 / M_77 ~ 21 > 2): the cap lowers it there to
+    P dt^2 / M_jj <= 1 (stable with the dead-beat D), and the capped baseline reaches without chatter
+    under the trial noise; on the 4-DoF arm the cap leaves P = 2000."""
+    from wam_ofc_gym.model import full_mass_matrix
+    from wam_ofc_gym.rollout import run_trials
+
+    env4 = gym.make("WamReach4-v0")
+    pol4 = MinJerkPolicy(env4, mode="id_pd", damping_cap=1.0, stiffness_cap=1.0)
+    obs, info = env4.reset(seed=0)
+    pol4.reset(obs, info)
+    np.testing.assert_array_equal(pol4.P_used, pol4.P)
+    env7 = gym.make("WamReach7Pose-v0")
+    pol7 = MinJerkPolicy(env7, mode="pd", damping_cap=1.0, stiffness_cap=1.0)
+    res = run_trials(env7, pol7, n_trials=3, seed=0, options={"target": "front"})
+    m, d = pol7._dynamics.model, mujoco.MjData(pol7._dynamics.model)
+    d.qpos[:] = pol7.q_end_used
+    mujoco.mj_forward(m, d)
+    M_ii = np.diag(full_mass_matrix(m, d))
+    assert np.all(pol7.P_used[:4] == 2000.0) and pol7.P_used[6] < 200.0
+    assert np.all(pol7.P_used * 0.002**2 / M_ii <= 1.0 + 1e-9)
+    assert 2000.0 * 0.002**2 / M_ii[6] > 2.0  # the printed gain would be unstable there
+    for tr in res.trajectories:
+        assert np.abs(tr.qd[-50:]).max() < 0.1

@@ -105,6 +105,11 @@ FIG4_TARGET = (0.3, -0.3, -0.1)
 #: and-not-oscillating damping; set ``BASELINE_DAMPING_CAP = None`` for the literal numbers.
 BASELINE_DAMPING_CAP = 1.0
 
+#: Position-gain cap of the baselines (``MinJerkPolicy(stiffness_cap=...)``): P_j <= gamma M_jj / dt^2. With
+#: D at the dead-beat cap the 2 ms loop is stable for gamma < 2; P = 2000 exceeds it only on the 7-DoF wrist
+#: (P dt^2 / M_77 ~ 21), so the 4-DoF baselines keep the printed P. ``None`` for the literal gains.
+BASELINE_STIFFNESS_CAP = 1.0
+
 #: The compliance study's obstacle: a soft ball on the 4-DoF reach path to the center target.
 COMPLIANCE_OBSTACLE = Obstacle()
 
@@ -130,7 +135,8 @@ def baseline(env, condition: str, plan):
     """The minimum-jerk condition (a)-(d) for ``plan``'s task: ILQG's final posture as end posture, ILQG's
     gains for (b)/(d), D capped by :data:`BASELINE_DAMPING_CAP`."""
     nq = env.unwrapped.model.nq
-    return condition_policy(env, condition, ilqg_K=plan.K, q_end=plan.xs[-1][:nq], damping_cap=BASELINE_DAMPING_CAP)
+    return condition_policy(env, condition, ilqg_K=plan.K, q_end=plan.xs[-1][:nq], damping_cap=BASELINE_DAMPING_CAP,
+                            stiffness_cap=BASELINE_STIFFNESS_CAP)
 
 
 def gain_profile(K: np.ndarray) -> dict:
@@ -416,13 +422,14 @@ def render_markdown(results: dict) -> str:
              "The paper's numbers are hardware measurements (10 trials on the real WAM); ours come from the MuJoCo "
              "plant with true Coulomb friction. Energy = sum_k sum_i |u_k(i)| (N m), Fig. 6.",
              f"Minimum-jerk baselines: velocity gain capped at {BASELINE_DAMPING_CAP} M_jj / dt per joint (the printed "
-             "D = 500 N m s/rad is unstable in the 2 ms loop for the distal joints; see reproduce.BASELINE_DAMPING_CAP).", ""]
+             "D = 500 N m s/rad is unstable in the 2 ms loop for the distal joints; see reproduce.BASELINE_DAMPING_CAP), "
+             f"position gain at {BASELINE_STIFFNESS_CAP} M_jj / dt^2 (binding on the 7-DoF wrist only).", ""]
     for key, rows in results["tasks"].items():
         spec = TASKS[key]
         note = ([] if spec.env_id == "WamReach4-v0" else
                 ["Baselines on the 7-DoF arm: the printed P = 2000 N m/rad is unstable for the light wrist in the 2 ms "
-                 "loop (P dt^2 / M_77 ~ 21), so their rows are dominated by wrist chatter; the paper compares "
-                 "baselines on the 4-DoF arm only.", ""])
+                 f"loop (P dt^2 / M_77 ~ 21); P is capped at {BASELINE_STIFFNESS_CAP} M_jj / dt^2 "
+                 "(reproduce.BASELINE_STIFFNESS_CAP). The paper compares baselines on the 4-DoF arm only.", ""])
         lines += [f"## Table {spec.table}: {spec.env_id}", "", *note,
                   "| target | controller | target error [mm] | paper [mm] | energy [N·m] | paper [N·m] | total cost v* | extra |",
                   "|---|---|---|---|---|---|---|---|"]

@@ -27,6 +27,10 @@ joints (joint 4: M_44 ~ 0.08 kg m^2 gives D dt / M_44 ~ 13), so those joints cha
 limits. We keep the paper's numbers as printed (the default); the chatter shows in the energy of
 conditions (a) and (c). ``MinJerkPolicy(damping_cap=beta)`` is the opt-in alternative: each joint's D is
 capped at beta M_ii / dt (beta = 1: a dead-beat discrete velocity loop), which removes the chatter.
+With that D, the discrete PD loop (MuJoCo's semi-implicit Euler, p = P dt^2 / M_ii, d = D dt / M_ii) is
+stable for 0 < p < 4 - 2d = 2; ``stiffness_cap=gamma`` caps P at gamma M_ii / dt^2. It matters for the
+7-DoF wrist only (joint 7: M_77 ~ 4e-4 kg m^2 gives P dt^2 / M_77 ~ 21 for P = 2000); on the 4-DoF arm
+the cap is above P = 2000 for every joint.
 
 Units: rad, rad/s, rad/s^2, N m, s.
 """
@@ -333,6 +337,8 @@ class MinJerkPolicy(PolicyBase):
             position tasks, position + orientation for pose tasks; cached per target, so all trials of a
             target share one end posture).
         ik_options: extra keyword arguments for :func:`solve_ik`.
+        stiffness_cap: ``None`` (default) or gamma in (0, 2): cap each joint's P at gamma M_ii / dt^2, with
+            M_ii as for ``damping_cap`` (see the module note).
         damping_cap: ``None`` (default: the gains as given) or beta > 0: cap each joint's D at
             beta M_ii / dt, with M_ii the smaller diagonal inertia of the planner's model at the start and
             end postures (discrete-time stability of the 2 ms zero-order-hold loop needs D dt / M_ii < 2;
@@ -340,7 +346,8 @@ class MinJerkPolicy(PolicyBase):
 
     Attributes:
         reference: the episode's :class:`MinJerkReference` (after :meth:`reset`).
-        P, D: (nu,) gains as given; D_used: (nu,) the velocity gains of the episode (after ``damping_cap``).
+        P, D: (nu,) gains as given; P_used, D_used: (nu,) the gains of the episode (after ``stiffness_cap``,
+            ``damping_cap``).
         mode: as given. q_end_used: (nq,) end posture of the episode, rad.
         ik_result: the :class:`IKResult` of the episode's end posture (``None`` for a given ``q_end``).
     """
@@ -348,6 +355,7 @@ class MinJerkPolicy(PolicyBase):
     def __init__(
         self, env, *, mode: str = "pd", gains="factory", q_end=None, ik_options: dict | None = None,
         damping_cap: float | None = None,
+        stiffness_cap: float | None = None,
     ):
         if mode not in ("pd", "id_pd"):
             raise ValueError(f"mode must be 'pd' (eq. 16) or 'id_pd' (eq. 17), got {mode!r}")
@@ -385,7 +393,12 @@ class MinJerkPolicy(PolicyBase):
         if damping_cap is not None and not (np.isfinite(damping_cap) and damping_cap > 0):
             raise ValueError(f"damping_cap must be None or > 0, got {damping_cap!r}")
         self.damping_cap = None if damping_cap is None else float(damping_cap)
-        self._dynamics = MujocoDynamics(u.model) if (mode == "id_pd" or damping_cap is not None) else None
+        if stiffness_cap is not None and not (np.isfinite(stiffness_cap) and 0 < stiffness_cap < 2):
+            raise ValueError(f"stiffness_cap must be None or in (0, 2), got {stiffness_cap!r}")
+        self.stiffness_cap = None if stiffness_cap is None else float(stiffness_cap)
+        capped = damping_cap is not None or stiffness_cap is not None
+        self._dynamics = MujocoDynamics(u.model) if (mode == "id_pd" or capped) else None
+        self.P_used = self.P.copy()
         self.D_used = self.D.copy()
         self.reference: MinJerkReference | None = None
         self.q_end_used: np.ndarray | None = None
@@ -417,14 +430,18 @@ class MinJerkPolicy(PolicyBase):
         tau = inverse_dynamics(self._dynamics, q, qd, qdd) if self.mode == "id_pd" else None
         t = np.arange(self.horizon + 1) * self.dt
         self.D_used = self.D.copy()
-        if self.damping_cap is not None:
+        self.P_used = self.P.copy()
+        if self.damping_cap is not None or self.stiffness_cap is not None:
             m, d = self._dynamics.model, mujoco.MjData(self._dynamics.model)
             M_ii = np.full(self.nu, np.inf)
             for qq in (q_start, self.q_end_used):
                 d.qpos[:] = qq
                 mujoco.mj_forward(m, d)
                 M_ii = np.minimum(M_ii, np.diag(full_mass_matrix(m, d)))
-            self.D_used = np.minimum(self.D, self.damping_cap * M_ii / self.dt)
+            if self.damping_cap is not None:
+                self.D_used = np.minimum(self.D, self.damping_cap * M_ii / self.dt)
+            if self.stiffness_cap is not None:
+                self.P_used = np.minimum(self.P, self.stiffness_cap * M_ii / self.dt**2)
         self.reference = MinJerkReference(t=t, q=q, qd=qd, qdd=qdd, tau=tau)
         self._mark_reset(obs)
 
@@ -436,7 +453,7 @@ class MinJerkPolicy(PolicyBase):
         k = min(max(self.layout.step_index(obs), 0), self.horizon)
         ref = self.reference
         q, qd = obs[self.layout.slices["qpos"]], obs[self.layout.slices["qvel"]]
-        u = self.P * (ref.q[k] - q) + self.D_used * (ref.qd[k] - qd)
+        u = self.P_used * (ref.q[k] - q) + self.D_used * (ref.qd[k] - qd)
         if ref.tau is not None:
             u = u + ref.tau[k]
         return np.clip(u, self._low, self._high)
