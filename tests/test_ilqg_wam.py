@@ -113,29 +113,14 @@ def test_actions_clipped_and_time_indexed(env4, policy4):
 def test_joint_limit_terms_prevent_violation_fig4():
     """Fig. 4: without P(q), V(q̇) (eqs. 13-14) the plan to a low target drives the elbow past its stop.
 
-    The constrained solve is warm-started from the unconstrained plan, so both start in the same basin and
-    the difference is the limit terms alone.
+    The constrained solve is warm-started from the unconstrained plan (:func:`reproduce.fig4_plans`), so both
+    start in the same basin and the difference is the limit terms alone.
     """
-    from wam_ofc_gym.ilqg import solve
-    from wam_ofc_gym.problem import make_problem, solve_multires
+    from wam_ofc_gym.reproduce import fig4_plans
 
-    target = [0.3, -0.3, -0.1]
-    viol, plans = {}, {}
-    for label, weights in (("off", {"w_pb": 0.0, "w_vb": 0.0}), ("on", None)):
-        env = gym.make("WamReach4-v0", cost_weights=weights)
-        env.reset(seed=0, options={"target": target})
-        x0 = env.unwrapped.state()
-        problem = make_problem(env)
-        if label == "off":
-            sol = solve_multires(problem, x0).solution
-        else:
-            sol = solve(problem, x0, plans["off"].us)
-        assert sol.converged, sol.message
-        c = env.unwrapped.cost
-        q = sol.xs[:, :4]
-        viol[label] = float(np.max(np.maximum(q - c.q_max, 0) + np.maximum(c.q_min - q, 0)))
-        plans[label] = sol
-        env.close()
+    f4 = fig4_plans(seed=0)
+    assert f4["converged_without"] and f4["converged_with"]
+    viol = {"off": f4["violation_without"], "on": f4["violation_with"]}
     assert viol["off"] > 0.1, viol  # measured 0.16 rad past the elbow stop
     # the paper's penalty is soft (w_pb = 50, times dt): it pulls the plan back to within ~1.5 deg
     assert viol["on"] < viol["off"] / 5, viol

@@ -125,8 +125,7 @@ def cmd_compare(a) -> int:
     import gymnasium as gym
 
     from .policies.ilqg import ILQGPolicy
-    from .policies.min_jerk import condition_policy
-    from .reproduce import CONTROLLERS
+    from .reproduce import CONTROLLERS, baseline
     from .rollout import run_trials
 
     names = [c.strip() for c in a.controllers.split(",") if c.strip()]
@@ -138,7 +137,6 @@ def cmd_compare(a) -> int:
     obs, info = env.reset(seed=a.seed, options={"target": a.target})
     ilqg = ILQGPolicy(env, multires=a.multires)
     ilqg.reset(obs, info)
-    nq = env.unwrapped.model.nq
     out = {"env_id": a.env, "target": a.target, "n_trials": a.trials, "plan": ilqg.plan.stats, "controllers": {}}
     for name in names:
         if name == "ilqg":
@@ -146,7 +144,7 @@ def cmd_compare(a) -> int:
         elif name.endswith(".zip"):
             pol = _load_controller(Path(name), env)
         else:
-            pol = condition_policy(env, name, ilqg_K=ilqg.plan.K, q_end=ilqg.plan.xs[-1][:nq])
+            pol = baseline(env, name, ilqg.plan)
         res = run_trials(env, pol, n_trials=a.trials, seed=a.seed, options={"target": a.target})
         out["controllers"][name] = res.aggregate()
     env.close()

@@ -126,7 +126,7 @@ def _plan_summary(env, pol: ILQGPolicy) -> dict:
     plan = pol.plan
     nq = env.unwrapped.model.nq
     err = float(np.linalg.norm(env.unwrapped.cost.ee_pos(plan.xs[-1][:nq]) - plan.target.pos))
-    out = {k: v for k, v in plan.stats.items()}
+    out = dict(plan.stats)
     out.update(cost=plan.cost, planned_error_mm=1e3 * err)
     return out
 
@@ -283,7 +283,10 @@ def reproduce(
             res = run_trials(env, SB3Policy.load(rl_model, env), n_trials=n_trials, seed=seed, options={"target": target})
             row["rl"] = res.aggregate()
         results["tasks"].setdefault(key, {})[target] = row
-        env.close()
+        if key == "wam4" and target == "center":
+            keep["center4"] = (env, pol)  # the compliance study reuses this env and plan
+        else:
+            env.close()
         if bar is not None:
             bar.update(1)
 
@@ -295,10 +298,13 @@ def reproduce(
         bar.update(1)
 
     # compliance (Fig. 7 spirit): 4-DoF center, obstacle on the path
-    env = gym.make("WamReach4-v0")
-    pol = ILQGPolicy(env, multires=True)
+    if "center4" in keep:
+        env, pol = keep.pop("center4")
+    else:
+        env = gym.make("WamReach4-v0")
+        pol = ILQGPolicy(env, multires=True)
     obs, info = env.reset(seed=seed, options={"target": "center"})
-    pol.reset(obs, info)
+    pol.reset(obs, info)  # the cached plan when the wam4 job solved it
     plan = pol.plan
     comp, traces = {}, {}
     opts = {"target": "center", "perturbations": Perturbations(obstacle=COMPLIANCE_OBSTACLE)}

@@ -43,7 +43,6 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-from ..cost import CostWeights, ReachCost
 from ..ilqg import ILQGConfig, Solution, solve
 from ..problem import InitLibrary, ReachProblem, make_problem, solve_multires
 from ..tasks import Target
@@ -414,4 +413,4 @@ class ILQGPolicy(PolicyBase):
         return policy
 
 
-__all__ = ["ILQGPolicy", "Plan", "model_fingerprint", "CostWeights"]
+__all__ = ["ILQGPolicy", "Plan", "model_fingerprint"]
