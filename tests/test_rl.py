@@ -147,7 +147,70 @@ def test_ppo_smoke(tmp_path):
     )
     assert summary["decisions"] >= 2000
     policy = SB3Policy.load(run / "agent.zip")
-    assert np.isfinite(run_episode(policy.make_env(), policy, "center")["total_cost"])
+    # hyperparams.yml's PPO entry trains with a torque limit and shaping; the policy undoes the limit
+    assert policy.spec.torque_limit == 15.0 and policy.spec.shaping == "position"
+    wrapped = policy.spec.make_env(target="center")
+    obs, _ = wrapped.reset(seed=0)
+    done = False
+    while not done:
+        obs, _, done, _, info = wrapped.step(model.predict(obs, deterministic=True)[0])
+    m = run_episode(policy.make_env(), policy, "center")
+    assert m["total_cost"] == pytest.approx(info["total_cost"], rel=1e-6)
+
+
+@pytest.mark.parametrize("terms", ["position", "terminal"])
+def test_potential_shaping_telescopes_to_a_constant(terms):
+    """Shaped return = raw return - Phi(s_0) exactly, for any actions: the optimum is unchanged (gamma = 1)."""
+    env = make_rl_env("WamReach4-v0", frame_skip=20, gravity_compensated=True, shaping=terms, target="random")
+    returns = []
+    for seed in (0, 1):  # two different action sequences from the same start and target
+        obs, info = env.reset(seed=5)
+        phi0 = env.potential()
+        u = env.unwrapped
+        expect = -50000.0 * float(np.sum((u.cost.ee_pos(u.data.qpos) - info["target_pos"]) ** 2))
+        if terms == "terminal":
+            expect -= 5000.0 * float(u.data.qvel @ u.data.qvel)
+        assert phi0 == pytest.approx(expect, rel=1e-12) and phi0 < -1000.0  # -w_p |r - r_tar|^2 (eq. 3)
+        env.action_space.seed(seed)
+        shaped = bonus = 0.0
+        done = False
+        while not done:
+            obs, r, done, _, info = env.step(env.action_space.sample())
+            shaped += r
+            bonus += info["reward_shaping"]
+        raw = -info["total_cost"]
+        assert info["episode"]["r"] == pytest.approx(raw, rel=1e-6)  # Monitor sits inside: raw cost
+        assert shaped - raw == pytest.approx(-phi0, rel=1e-9) and bonus == pytest.approx(-phi0, rel=1e-9)
+        returns.append((raw, shaped))
+    assert returns[0][0] != returns[1][0]
+    assert returns[0][0] - returns[1][0] == pytest.approx(returns[0][1] - returns[1][1], rel=1e-9)
+
+
+def test_torque_limit_box_and_errors():
+    env = make_rl_env("WamReach4-v0", frame_skip=10, gravity_compensated=True, torque_limit=15.0, monitor=False)
+    obs, info = env.reset(seed=0)
+    g = env.unwrapped.gravity_compensation(info["q0"])
+    _, _, _, _, step = env.step(np.array([1.0, -1.0, 0.5, 1.0], np.float32))
+    np.testing.assert_allclose(step["torque"], g + [15.0, -15.0, 7.5, 15.0], atol=1e-4)
+    with pytest.raises(ValueError, match="torque_limit"):
+        make_rl_env("WamReach4-v0", torque_limit=-1.0, monitor=False)
+    with pytest.raises(ValueError, match="shaping"):
+        make_rl_env("WamReach4-v0", shaping="dense", monitor=False)
+    with pytest.raises(ValueError, match="torque_limit"):
+        RLEnvSpec("WamReach4-v0", torque_limit=float("nan"))
+    with pytest.raises(ValueError, match="shaping"):
+        RLEnvSpec("WamReach4-v0", shaping="bogus")
+
+
+def test_version_1_sidecar_still_loads(tmp_path):
+    old = {"version": 1, "env_id": "WamReach4-v0", "frame_skip": 10, "gravity_compensated": True, "reward_scale": 0.001,
+           "obs_dim": 12, "act_dim": 4, "algo": "sac", "env_kwargs": {"target": "random"}}
+    (tmp_path / "old.json").write_text(json.dumps(old))
+    spec = RLEnvSpec.load(tmp_path / "old.zip")
+    assert spec.torque_limit is None and spec.shaping == "none" and spec.frame_skip == 10
+    (tmp_path / "new.json").write_text(json.dumps({**old, "version": 3}))
+    with pytest.raises(ValueError, match="version 3"):
+        RLEnvSpec.load(tmp_path / "new.zip")
 
 
 def test_mismatched_model_raises(trained, tmp_path):

@@ -51,6 +51,10 @@ class TrainArgs:
     """agent torque relative to the gravity compensation g(q) (the cost counts the full torque)"""
     reward_scale: float | None = None
     """factor on the reward for learning only (evaluation and logs use the raw cost)"""
+    torque_limit: float | None = None
+    """the agent's torque box, +-N m per joint (relative to g(q) when gravity-compensated); unset: ctrlrange"""
+    shaping: str | None = None
+    """potential-based shaping for learning: "none", "position" or "terminal" (exact for gamma = 1)"""
     n_envs: int | None = None
     """number of vectorised training envs"""
     vec_env: str = "dummy"
@@ -128,7 +132,7 @@ def load_hyperparams(path: str | Path, env_id: str, algo: str) -> dict:
 def resolve(args: TrainArgs, hp: dict) -> dict:
     """The env settings: command-line values where given, else hyperparams.yml's ``env`` entry."""
     env = dict(hp.get("env", {}))
-    for key in ("frame_skip", "gravity_compensated", "reward_scale", "n_envs"):
+    for key in ("frame_skip", "gravity_compensated", "reward_scale", "torque_limit", "shaping", "n_envs"):
         if getattr(args, key) is not None:
             env[key] = getattr(args, key)
     total = args.total_timesteps if args.total_timesteps is not None else hp["total_timesteps"]
@@ -202,8 +206,11 @@ def tensorboard_dir(run: Path) -> str | None:
     return str(run / "tb")
 
 
-def train(args: TrainArgs, algo: str, algo_cls, algo_kwargs_override: dict | None = None):
+def train(args: TrainArgs, algo: str, algo_cls, algo_kwargs_override: dict | None = None, pretrain=None):
     """Run one training: build envs from hyperparams.yml + ``args``, learn, save ``<run>/agent.zip``.
+
+    ``pretrain(model, spec, run) -> dict``, if given, runs after the model is built and before ``learn``
+    (``train/guided.py``: imitation of ILQG); its dict is stored under ``"pretrain"`` in ``summary.json``.
 
     Writes into the run directory: ``agent.zip`` (final model), ``best_model.zip`` (best evaluation),
     ``checkpoints/``, one JSON sidecar ``rl_spec.json`` (env id, frame_skip, wrappers, obs/action sizes:
@@ -224,6 +231,8 @@ def train(args: TrainArgs, algo: str, algo_cls, algo_kwargs_override: dict | Non
     spec = RLEnvSpec(
         env_id=args.env_id, frame_skip=int(env_cfg["frame_skip"]), gravity_compensated=bool(env_cfg["gravity_compensated"]),
         reward_scale=float(env_cfg["reward_scale"]), algo=algo, env_kwargs={"target": "random"},
+        torque_limit=None if env_cfg.get("torque_limit") is None else float(env_cfg["torque_limit"]),
+        shaping=str(env_cfg.get("shaping", "none")),
     )
     n_envs = int(env_cfg["n_envs"])
     venv = make_train_env(spec, n_envs, args.seed, args.vec_env)
@@ -237,9 +246,14 @@ def train(args: TrainArgs, algo: str, algo_cls, algo_kwargs_override: dict | Non
 
     model = algo_cls("MlpPolicy", venv, seed=args.seed, device="cpu", verbose=args.verbose,
                      tensorboard_log=tensorboard_dir(run), **algo_kwargs)
+    pre = None
+    if pretrain is not None:
+        t_pre = time.time()
+        pre = {**pretrain(model, spec, run), "wall_time_s": round(time.time() - t_pre, 1)}
     t0 = time.time()
-    model.learn(env_cfg["total_timesteps"], callback=callbacks(args, spec, run, n_envs), progress_bar=args.progress_bar)
-    wall = time.time() - t0
+    if env_cfg["total_timesteps"] > 0:
+        model.learn(env_cfg["total_timesteps"], callback=callbacks(args, spec, run, n_envs), progress_bar=args.progress_bar)
+    wall = max(time.time() - t0, 1e-9)
     model.save(run / "agent.zip")
     summary = {
         "run": str(run), "algo": algo, "env_id": args.env_id, "decisions": int(model.num_timesteps),
@@ -247,6 +261,8 @@ def train(args: TrainArgs, algo: str, algo_cls, algo_kwargs_override: dict | Non
         "decisions_per_s": round(model.num_timesteps / wall, 1), "torch_threads": args.torch_threads,
         "n_envs": n_envs, "pid": os.getpid(),
     }
+    if pre is not None:
+        summary["pretrain"] = pre
     (run / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
     print(json.dumps(summary))
     venv.close()

@@ -7,6 +7,8 @@ defaults: &defaults
     frame_skip: 10            # 20 ms decisions, 80 per 1.6 s episode
     gravity_compensated: true # agent torque relative to g(q) (the cost still counts the full torque)
     reward_scale: 0.001       # learning only; evaluation uses the raw cost
+    torque_limit: null        # N m, the agent's box about g(q); null: the actuators' ctrlrange
+    shaping: none             # potential-based shaping: none, position or terminal
     n_envs: 2
 
 sac-defaults: &sac-defaults
@@ -31,12 +33,14 @@ ppo-defaults: &ppo-defaults
   env:
     <<: *env-defaults
     n_envs: 8
+    torque_limit: 15.0        # N m about g(q); ILQG's 4-DoF plans stay within 11 N m of g(q)
+    shaping: position         # potential -w_p|r(q) - r_tar|^2 (learning only; exact with gamma = 1)
   algo:
     learning_rate: 0.0003
     n_steps: 1024             # per env: 8 x 1024 = 102 episodes of 80 decisions per update
     batch_size: 256
     n_epochs: 10
-    gamma: 0.99
+    gamma: 1.0                # the task is undiscounted and finite; the phase is in the observation
     gae_lambda: 0.95
     clip_range: 0.2
     ent_coef: 0.0

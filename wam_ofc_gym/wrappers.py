@@ -6,8 +6,16 @@ change the units the agent works in:
 * :class:`GravityCompensatedAction` (optional): the agent's torque is added to the gravity compensation
   g(q) at the decision step, so that the zero action holds the arm still. The env still applies, clips and
   costs the *full* torque g(q) + a (N m), so the cost is unchanged.
+* :class:`TorqueLimit` (optional): narrows the agent's torque box to +-``torque_limit`` N m per joint (never
+  wider than the actuator's ``ctrlrange``). A units choice that sets the size of the agent's exploration
+  noise; ILQG's plans stay within ~11 N m of g(q) on the 4-DoF targets, so 15 N m loses nothing there.
 * gymnasium's ``RescaleAction`` maps the agent's [-1, 1]^nu (float32) onto the torque box (N m), as SB3's
   ``check_env`` asks.
+* :class:`PotentialShaping` (optional, learning only): adds F = Phi(s') - Phi(s) with the potential
+  Phi(s) = -(terminal cost of eq. 3 at s) and Phi = 0 at the end of the episode. The shaped return of an
+  episode is the raw return minus Phi(s_0), which no action can change, so with an undiscounted learner
+  (gamma = 1) the optimal policy is exactly the one of the paper's cost (Ng, Harada & Russell 1999). It
+  turns the terminal-only accuracy cost into a dense signal. Like the scaling it sits outside ``Monitor``.
 * :class:`ScaleReward` multiplies the reward by a constant for learning only (the cost of doing nothing is
   ~2.7e4, of a good reach a few hundred). It sits *outside* SB3's ``Monitor``, so the episode returns that
   ``Monitor``/``EvalCallback`` report are the raw -(cost).
@@ -17,7 +25,8 @@ The observation stays the env's float64 ``Box(-inf, inf)``: SB3's ``check_env`` 
 
 Stack built by :func:`make_rl_env`, innermost first::
 
-    WamReachEnv(frame_skip) -> [GravityCompensatedAction] -> RescaleAction(-1, 1) -> [Monitor] -> [ScaleReward]
+    WamReachEnv(frame_skip) -> [GravityCompensatedAction] -> [TorqueLimit] -> RescaleAction(-1, 1)
+        -> [Monitor] -> [PotentialShaping] -> [ScaleReward]
 
 :class:`RLEnvSpec` records these choices; it is saved as a JSON sidecar beside a trained model so that
 :class:`~wam_ofc_gym.policies.sb3.SB3Policy` can rebuild the same env and undo the wrappers.
@@ -37,7 +46,14 @@ from gymnasium.wrappers import RescaleAction
 from .model import gravity_compensation
 
 #: Version of the sidecar format written by :meth:`RLEnvSpec.save`.
-SPEC_VERSION = 1
+SPEC_VERSION = 2
+
+#: Sidecar versions :meth:`RLEnvSpec.load` reads (version 1 had no torque_limit / shaping fields).
+READABLE_VERSIONS = (1, 2)
+
+#: Allowed values of ``shaping``: no shaping, the position (and orientation) terms of eq. 3 as potential,
+#: or the whole terminal cost of eq. 3 (adds the terminal speed term).
+SHAPING = ("none", "position", "terminal")
 
 #: File name of the directory-wide sidecar (one per run directory and its checkpoints).
 DIR_SIDECAR = "rl_spec.json"
@@ -67,6 +83,74 @@ class GravityCompensatedAction(gym.ActionWrapper):
         return np.asarray(action, dtype=np.float64) + gravity_compensation(self._model, q, self._scratch)
 
 
+class TorqueLimit(gym.ActionWrapper):
+    """Narrow the action box to [-min(limit, -low), min(limit, high)] N m per joint; actions are clipped to it.
+
+    Args:
+        env: an env with a Box torque action space (N m), e.g. the raw env or :class:`GravityCompensatedAction`.
+        limit: > 0, the largest torque magnitude the agent may ask for, N m (relative to g(q) when wrapped
+            around :class:`GravityCompensatedAction`).
+    """
+
+    def __init__(self, env: gym.Env, limit: float):
+        super().__init__(env)
+        if not (isinstance(limit, (int, float, np.floating, np.integer)) and np.isfinite(limit) and limit > 0):
+            raise ValueError(f"torque_limit must be a finite number > 0 (N m), got {limit!r}")
+        box = env.action_space
+        self._low = np.maximum(box.low.astype(np.float64), -float(limit))
+        self._high = np.minimum(box.high.astype(np.float64), float(limit))
+        self.action_space = gym.spaces.Box(self._low.astype(box.dtype), self._high.astype(box.dtype), dtype=box.dtype)
+
+    def action(self, action):
+        """(nu,) torque, N m -> the same, clipped to the narrowed box."""
+        return np.clip(np.asarray(action, dtype=np.float64), self._low, self._high)
+
+
+class PotentialShaping(gym.Wrapper):
+    """Potential-based shaping for learning: reward += Phi(s') - Phi(s), in the env's cost units.
+
+    Phi(s) = -(w_p |r(q) - r_tar|^2 [+ orientation term] [+ w_v |q_dot|^2]) is minus the terminal cost of
+    eq. 3 (:meth:`~wam_ofc_gym.cost.ReachCost.terminal_terms`) evaluated at the current state, and Phi = 0
+    once the episode has terminated. Summed over an episode the added rewards telescope to -Phi(s_0): a
+    constant of the start state and target, so the undiscounted optimum is unchanged. ``info`` gains
+    ``reward_shaping`` (the added amount); the raw reward terms in ``info`` are untouched.
+
+    Args:
+        env: a (wrapped) :class:`~wam_ofc_gym.envs.reach.WamReachEnv`.
+        terms: ``"position"`` (position, and orientation for the pose task) or ``"terminal"`` (also the
+            terminal speed term).
+    """
+
+    def __init__(self, env: gym.Env, terms: str = "position"):
+        super().__init__(env)
+        if terms not in SHAPING[1:]:
+            raise ValueError(f"shaping terms must be one of {list(SHAPING[1:])}, got {terms!r}")
+        self.terms = terms
+        self._phi = 0.0
+
+    def potential(self) -> float:
+        """Phi of the env's current state (<= 0, cost units)."""
+        u = self.env.unwrapped
+        t = u.cost.terminal_terms(u.state())
+        value = t["position"] + t["orientation"]
+        if self.terms == "terminal":
+            value += t["velocity"]
+        return -float(value)
+
+    def reset(self, **kwargs):
+        obs, info = self.env.reset(**kwargs)
+        self._phi = self.potential()
+        return obs, info
+
+    def step(self, action):
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        phi = 0.0 if terminated else self.potential()
+        bonus = phi - self._phi
+        self._phi = phi
+        info["reward_shaping"] = bonus
+        return obs, reward + bonus, terminated, truncated, info
+
+
 class ScaleReward(gym.RewardWrapper):
     """Multiply the reward by a constant ``scale`` > 0 (for learning only; ``info`` is unchanged)."""
 
@@ -94,6 +178,10 @@ class RLEnvSpec:
         act_dim: number of actions (joint torques).
         algo: SB3 algorithm name (``"sac"``, ``"ppo"``), used to pick the class at load time.
         env_kwargs: other kwargs passed to ``gym.make`` (e.g. ``{"target": "random"}`` for training).
+        torque_limit: the agent's torque box, +-N m per joint (:class:`TorqueLimit`); ``None``: the
+            actuators' ``ctrlrange``.
+        shaping: potential-based shaping used in training (:class:`PotentialShaping`), one of
+            :data:`SHAPING`; it never changes how the trained agent acts.
     """
 
     env_id: str
@@ -104,12 +192,18 @@ class RLEnvSpec:
     act_dim: int | None = None
     algo: str = "sac"
     env_kwargs: dict = field(default_factory=dict)
+    torque_limit: float | None = None
+    shaping: str = "none"
 
     def __post_init__(self):
         if not isinstance(self.frame_skip, (int, np.integer)) or self.frame_skip < 1:
             raise ValueError(f"frame_skip must be an integer >= 1, got {self.frame_skip!r}")
         if not (np.isfinite(self.reward_scale) and self.reward_scale > 0):
             raise ValueError(f"reward_scale must be finite and > 0, got {self.reward_scale!r}")
+        if self.torque_limit is not None and not (np.isfinite(self.torque_limit) and self.torque_limit > 0):
+            raise ValueError(f"torque_limit must be None or a finite number > 0 (N m), got {self.torque_limit!r}")
+        if self.shaping not in SHAPING:
+            raise ValueError(f"shaping must be one of {list(SHAPING)}, got {self.shaping!r}")
         for key in ("frame_skip", "env_id"):
             if key in self.env_kwargs:
                 raise ValueError(f"env_kwargs must not contain {key!r}; it is a field of RLEnvSpec")
@@ -146,8 +240,8 @@ class RLEnvSpec:
             raise ValueError(f"no metadata sidecar {path} beside the model {model_path} (written by train/*.py)")
         data = json.loads(path.read_text())
         version = data.pop("version", None)
-        if version != SPEC_VERSION:
-            raise ValueError(f"sidecar {path} has version {version!r}; this code reads version {SPEC_VERSION}")
+        if version not in READABLE_VERSIONS:
+            raise ValueError(f"sidecar {path} has version {version!r}; this code reads versions {list(READABLE_VERSIONS)}")
         known = set(cls.__dataclass_fields__)
         unknown = set(data) - known
         if unknown:
@@ -155,9 +249,13 @@ class RLEnvSpec:
         return cls(**data)
 
     def make_env(self, *, monitor: bool = False, scale_reward: bool = False, **overrides) -> gym.Env:
-        """The wrapped env of this spec (see :func:`make_rl_env`); ``overrides`` update ``env_kwargs``."""
+        """The wrapped env of this spec (see :func:`make_rl_env`); ``overrides`` update ``env_kwargs``.
+
+        ``scale_reward=True`` builds the training reward (shaping and scaling); otherwise the reward is raw.
+        """
         return make_rl_env(
             self.env_id, frame_skip=self.frame_skip, gravity_compensated=self.gravity_compensated,
+            torque_limit=self.torque_limit, shaping=self.shaping if scale_reward else "none",
             reward_scale=self.reward_scale if scale_reward else None, monitor=monitor,
             **{**self.env_kwargs, **overrides},
         )
@@ -168,16 +266,21 @@ def make_rl_env(
     *,
     frame_skip: int = 10,
     gravity_compensated: bool = False,
+    torque_limit: float | None = None,
+    shaping: str = "none",
     reward_scale: float | None = None,
     monitor: bool = True,
     **env_kwargs,
 ) -> gym.Env:
-    """Build the RL stack ``env -> [gravity] -> RescaleAction(-1, 1) -> [Monitor] -> [ScaleReward]``.
+    """Build the RL stack
+    ``env -> [gravity] -> [TorqueLimit] -> RescaleAction(-1, 1) -> [Monitor] -> [PotentialShaping] -> [ScaleReward]``.
 
     Args:
         env_id: a registered WAM env id.
         frame_skip: plant steps (2 ms) per agent decision; must divide the env's horizon.
         gravity_compensated: wrap with :class:`GravityCompensatedAction`.
+        torque_limit: wrap with :class:`TorqueLimit` (N m; ``None``: the full ``ctrlrange``).
+        shaping: one of :data:`SHAPING`; not ``"none"``: wrap with :class:`PotentialShaping`.
         reward_scale: wrap with :class:`ScaleReward` (``None``: raw reward).
         monitor: wrap with SB3's ``Monitor`` (inside the scaling, so it logs the raw -(cost)); needs
             stable-baselines3.
@@ -189,8 +292,12 @@ def make_rl_env(
     import wam_ofc_gym  # noqa: F401  (registers the ids)
 
     env = gym.make(env_id, frame_skip=frame_skip, **env_kwargs)
+    if shaping not in SHAPING:
+        raise ValueError(f"shaping must be one of {list(SHAPING)}, got {shaping!r}")
     if gravity_compensated:
         env = GravityCompensatedAction(env)
+    if torque_limit is not None:
+        env = TorqueLimit(env, torque_limit)
     n = env.action_space.shape[0]
     # float32 bounds: python floats would make gymnasium warn about a float64 -> float32 cast
     env = RescaleAction(env, np.full(n, -1.0, np.float32), np.full(n, 1.0, np.float32))
@@ -198,6 +305,8 @@ def make_rl_env(
         from stable_baselines3.common.monitor import Monitor
 
         env = Monitor(env, info_keywords=("total_cost", "target_error", "energy_abs"))
+    if shaping != "none":
+        env = PotentialShaping(env, shaping)
     if reward_scale is not None:
         env = ScaleReward(env, reward_scale)
     return env

@@ -1,0 +1,260 @@
+"""ILQG-guided RL: imitate ILQG on random targets (DAgger), then fine-tune with PPO on the paper's cost.
+
+    python -m train.guided --env-id WamReach4-v0 --seed 1 --max-minutes 30
+
+Plain RL from scratch (``train/ppo.py``, ``train/sac.py``) has to discover the reach by trial and error. This
+script starts the same SB3 PPO agent (same env stack, same observation, same [-1, 1] torque actions about
+g(q)) from a policy that imitates the ILQG controller, in the spirit of guided policy search (Levine &
+Koltun, ICML 2013):
+
+1. **Teacher.** ``--n-targets`` targets drawn from the goal-conditioned training box
+   (:data:`~wam_ofc_gym.tasks.RANDOM_TARGET_BOX`, never the paper's targets on purpose), one
+   :class:`~wam_ofc_gym.policies.ilqg.ILQGPolicy` plan each, solved on the agent's own decision grid
+   (``frame_skip``), so its u = ū_k + L_k (x − x̄_k) is a torque the agent can express.
+2. **DAgger** (Ross et al., 2011). Round 0 rolls out the teacher; every later round rolls out the current
+   student, and the teacher labels every visited state. The episodes carry the trial perturbations of
+   :func:`~wam_ofc_gym.rollout.trial_perturbations` and, in rollouts of the student, Gaussian action noise,
+   so the data cover the states around the reaches. The policy's mean action is fitted to the aggregated
+   labels by mean squared error (in the agent's [-1, 1] units).
+3. **Critic.** The value network is fitted to Monte-Carlo returns of the imitating policy under the training
+   reward, so that PPO's first updates do not follow a random critic.
+4. **RL.** PPO (``ppo`` entry of hyperparams.yml, with ``--finetune-*`` overrides) fine-tunes on the
+   training reward: -(the paper's cost) with the exact potential shaping, scaled. ``--total-timesteps 0``
+   stops after imitation.
+
+The imitation-only agent is saved as ``<run>/agent_bc.zip`` (same sidecar); ``<run>/agent.zip`` is the fine-tuned
+one. Evaluate either with ``python -m train.evaluate <run>/agent.zip``.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from train.common import TrainArgs, parse_args, train
+
+
+@dataclass
+class Args(TrainArgs):
+    """ILQG-guided PPO on a WAM reaching env (unset values come from train/hyperparams.yml)."""
+
+    n_targets: int = 64
+    """random training targets with one ILQG plan each"""
+    dagger_rounds: int = 5
+    """rounds of data collection (round 0: teacher rollouts; then student rollouts labelled by the teacher)"""
+    episodes_per_target: int = 2
+    """perturbed episodes per target and round"""
+    action_noise: float = 0.05
+    """std of the Gaussian noise on the student's action in DAgger rollouts (agent units, [-1, 1] = the box)"""
+    bc_epochs: int = 30
+    """passes over the aggregated data per round"""
+    bc_lr: float = 1e-3
+    """Adam learning rate of the imitation fit"""
+    bc_batch: int = 256
+    """minibatch size of the imitation and critic fits"""
+    critic_episodes: int = 64
+    """episodes of the imitating policy for the critic fit (0: skip)"""
+    finetune_log_std: float = -3.0
+    """log std of PPO's Gaussian policy at the start of fine-tuning (agent units)"""
+    finetune_lr: float = 3e-5
+    """PPO learning rate for fine-tuning"""
+    finetune_clip: float = 0.1
+    """PPO clip range for fine-tuning"""
+
+
+def action_label(u: np.ndarray, g: np.ndarray, low: np.ndarray, high: np.ndarray) -> np.ndarray:
+    """Invert the agent's action map: applied torque ``u`` (N m) -> agent action in [-1, 1]^nu.
+
+    The stack maps an action a to ``low + (high - low)(a + 1)/2 + g(q)`` (N m), with ``[low, high]`` the
+    agent's torque box about g(q) (:class:`~wam_ofc_gym.wrappers.TorqueLimit`); labels outside the box are
+    clipped to it.
+    """
+    a = 2.0 * (np.asarray(u) - np.asarray(g) - low) / (high - low) - 1.0
+    return np.clip(a, -1.0, 1.0)
+
+
+class Teacher:
+    """ILQG plans for a fixed set of targets on the agent's decision grid; labels states with its torque.
+
+    Args:
+        spec: the run's :class:`~wam_ofc_gym.wrappers.RLEnvSpec` (env id, frame_skip, torque_limit).
+        n_targets: number of targets, drawn from the training box
+            (:data:`~wam_ofc_gym.tasks.RANDOM_TARGET_BOX`) with ``rng``.
+        rng: the run's seeded generator.
+
+    Attributes:
+        targets: (n_targets, 3) target positions, m. plan_costs: the plans' costs on the internal model.
+        low, high: (nu,) the agent's torque box about g(q), N m.
+    """
+
+    def __init__(self, spec, n_targets: int, rng: np.random.Generator):
+        import gymnasium as gym
+
+        from wam_ofc_gym.policies.ilqg import ILQGPolicy
+        from wam_ofc_gym.rollout import trial_perturbations
+        from wam_ofc_gym.tasks import resolve_target
+
+        if n_targets < 1:
+            raise ValueError(f"n_targets must be >= 1, got {n_targets!r}")
+        self.env = gym.make(spec.env_id, frame_skip=spec.frame_skip)
+        u = self.env.unwrapped
+        self.targets = np.array([resolve_target("random", with_orientation=False, reach=u.reach, rng=rng).pos
+                                 for _ in range(n_targets)])
+        self.low, self.high = u.action_space.low.astype(float), u.action_space.high.astype(float)
+        if spec.torque_limit is not None:
+            self.low, self.high = np.maximum(self.low, -spec.torque_limit), np.minimum(self.high, spec.torque_limit)
+        dof = self.env.unwrapped.model.nu
+        self.perturbations = trial_perturbations(dof)
+        plan_dt = spec.frame_skip * float(self.env.unwrapped.model.opt.timestep)
+        coarse = plan_dt * max(1, int(round(0.04 / plan_dt)))
+        self.policy = ILQGPolicy(self.env, multires=True, coarse_dt=coarse, init="library",
+                                 cache_size=len(self.targets) + 1)
+        self.plan_costs = []
+        for t in self.targets:  # plan every target once (nominal start q0)
+            obs, info = self.env.reset(seed=0, options={"target": t})
+            self.policy.reset(obs, info)
+            self.plan_costs.append(self.policy.plan.cost)
+
+    def _g(self, obs: np.ndarray) -> np.ndarray:
+        u = self.env.unwrapped
+        return u.gravity_compensation(obs[u.obs_slices["qpos"]])
+
+    def rollouts(self, student, n_episodes: int, rng: np.random.Generator, noise: float):
+        """Run ``n_episodes`` perturbed episodes per target; returns (obs (M, n_obs), labels (M, nu) in agent
+        units, mean total cost of the episodes).
+
+        ``student`` is ``None`` (the teacher acts) or ``obs -> agent action``; ``noise`` is the std of the
+        Gaussian noise added to the student's action.
+        """
+        obs_list, lab_list, costs = [], [], []
+        env, policy = self.env, self.policy
+        for t in self.targets:
+            for _ in range(n_episodes):
+                obs, info = env.reset(seed=int(rng.integers(2**31)), options={"target": t, "perturbations": self.perturbations})
+                policy.reset(obs, info)
+                done = False
+                while not done:
+                    a_t = action_label(policy.act(obs), self._g(obs), self.low, self.high)
+                    obs_list.append(obs.copy())
+                    lab_list.append(a_t)
+                    if student is None:
+                        a = a_t
+                    else:
+                        a = np.clip(student(obs) + noise * rng.standard_normal(a_t.shape), -1.0, 1.0)
+                    obs, _, done, _, info = env.step(self.from_agent(a, obs))
+                costs.append(info["total_cost"])
+        return np.array(obs_list), np.array(lab_list), float(np.mean(costs))
+
+    def from_agent(self, a: np.ndarray, obs: np.ndarray) -> np.ndarray:
+        """Agent action -> applied torque (N m), exactly as the training stack maps it."""
+        return self.low + (self.high - self.low) * (np.asarray(a) + 1.0) / 2.0 + self._g(obs)
+
+
+def _fit(params, loss_fn, n: int, epochs: int, batch: int, lr: float, seed: int) -> float:
+    """Adam on ``loss_fn(index tensor)`` over ``epochs`` shuffled passes of ``n`` samples; final mean loss."""
+    import torch
+
+    opt = torch.optim.Adam(params, lr=lr)
+    gen = torch.Generator().manual_seed(seed)
+    last = float("nan")
+    for _ in range(epochs):
+        perm = torch.randperm(n, generator=gen)
+        total = 0.0
+        for i in range(0, n, batch):
+            idx = perm[i : i + batch]
+            loss = loss_fn(idx)
+            opt.zero_grad()
+            loss.backward()
+            opt.step()
+            total += loss.item() * len(idx)
+        last = total / n
+    return last
+
+
+def make_pretrain(args: Args):
+    """The ``pretrain`` hook of :func:`train.common.train`: teacher, DAgger, critic fit; returns its stats."""
+
+    def pretrain(model, spec, run: Path) -> dict:
+        import torch
+
+        rng = np.random.default_rng(args.seed)
+        t0 = time.time()
+        teacher = Teacher(spec, args.n_targets, rng)
+        targets = teacher.targets
+        t_plan = time.time() - t0
+        policy = model.policy
+
+        def student(obs):
+            with torch.no_grad():
+                t = torch.as_tensor(obs[None], dtype=torch.float32)
+                return policy.get_distribution(t).distribution.mean.numpy()[0].astype(float)
+
+        actor = list(policy.mlp_extractor.policy_net.parameters()) + list(policy.action_net.parameters())
+        data_o, data_a, rounds = [], [], []
+        for r in range(args.dagger_rounds):
+            o, a, cost = teacher.rollouts(None if r == 0 else student, args.episodes_per_target, rng,
+                                          args.action_noise)
+            data_o.append(o)
+            data_a.append(a)
+            O = torch.as_tensor(np.concatenate(data_o), dtype=torch.float32)
+            A = torch.as_tensor(np.concatenate(data_a), dtype=torch.float32)
+
+            def bc_loss(idx):
+                mean = policy.get_distribution(O[idx]).distribution.mean
+                return ((mean - A[idx]) ** 2).mean()
+
+            loss = _fit(actor, bc_loss, len(O), args.bc_epochs, args.bc_batch, args.bc_lr, args.seed + r)
+            rounds.append({"round": r, "rollout": "teacher" if r == 0 else "student", "rollout_mean_cost": round(cost, 1),
+                           "samples": int(len(O)), "bc_mse": loss})
+            print(json.dumps({"dagger": rounds[-1]}), flush=True)
+
+        with torch.no_grad():
+            policy.log_std.fill_(args.finetune_log_std)
+        model.save(run / "agent_bc.zip")
+        spec.save(run / "agent_bc.zip")
+
+        critic = None
+        if args.critic_episodes > 0:  # Monte-Carlo returns of the training reward under the imitating policy
+            env = spec.make_env(monitor=False, scale_reward=True)
+            obs_c, ret_c = [], []
+            for e in range(args.critic_episodes):
+                t = targets[e % len(targets)]
+                obs, _ = env.reset(seed=int(rng.integers(2**31)), options={"target": t})
+                ep_o, ep_r, done = [], [], False
+                while not done:
+                    ep_o.append(obs.copy())
+                    obs, rew, done, _, _ = env.step(student(obs).astype(np.float32))
+                    ep_r.append(rew)
+                obs_c += ep_o
+                ret_c += list(np.cumsum(ep_r[::-1])[::-1])  # gamma = 1 returns-to-go
+            Oc = torch.as_tensor(np.array(obs_c), dtype=torch.float32)
+            Rc = torch.as_tensor(np.array(ret_c), dtype=torch.float32)
+            vparams = list(policy.mlp_extractor.value_net.parameters()) + list(policy.value_net.parameters())
+
+            def v_loss(idx):
+                return ((policy.predict_values(Oc[idx]).squeeze(-1) - Rc[idx]) ** 2).mean()
+
+            critic = _fit(vparams, v_loss, len(Oc), 50, args.bc_batch, 1e-3, args.seed)
+        return {"targets": int(args.n_targets), "plan_time_s": round(t_plan, 1),
+                "plan_cost_mean": round(float(np.mean(teacher.plan_costs)), 2), "dagger": rounds,
+                "critic_mse": critic}
+
+    return pretrain
+
+
+def main(argv: list[str] | None = None, args: Args | None = None):
+    """Parse ``argv`` (or take ``args``), imitate ILQG, fine-tune; returns (model, run directory, summary)."""
+    from stable_baselines3 import PPO
+
+    args = parse_args(Args, argv) if args is None else args
+    # ALGO LOGIC: PPO from hyperparams.yml, with the fine-tuning overrides
+    override = {"learning_rate": args.finetune_lr, "clip_range": args.finetune_clip}
+    return train(args, "ppo", PPO, override, pretrain=make_pretrain(args))
+
+
+if __name__ == "__main__":
+    main()
