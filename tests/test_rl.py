@@ -226,3 +226,35 @@ def test_mismatched_model_raises(trained, tmp_path):
         SB3Policy.load(run / "agent.zip", WamReachEnv(dof=7, frame_skip=10))
     with pytest.raises(ValueError, match="does not exist"):
         SB3Policy.load(tmp_path / "missing.zip")
+
+
+def test_guided_imitation_smoke(tmp_path):
+    """train/guided.py: one ILQG-planned target, DAgger, critic fit; no PPO steps. The imitating agent reaches
+    far better than holding still, its file loads as a policy, and the action map inverts exactly."""
+    from train.evaluate import GravityHold
+    from train.guided import Args, Teacher, action_label, agent_torque, main
+
+    args = Args(n_targets=1, dagger_rounds=2, episodes_per_target=1, bc_epochs=500, critic_episodes=2,
+                total_timesteps=0, n_envs=2, run_dir=str(tmp_path), progress_bar=False, eval_freq=10**9,
+                checkpoint_freq=0, exp_name="g")
+    _, run, summary = main(args=args)
+    pre = summary["pretrain"]
+    assert summary["decisions"] == 0 and [r["rollout"] for r in pre["dagger"]] == ["teacher", "student"]
+    assert pre["dagger"][0]["bc_mse"] < 0.01  # the teacher's own reach is fitted (agent units, [-1, 1])
+    target = np.array(pre["targets"][0])
+    policy = SB3Policy.load(run / "agent_bc.zip")
+    env = policy.make_env()
+    bc = run_episode(env, policy, target)
+    hold = run_episode(env, GravityHold(env), target)
+    assert bc["total_cost"] < 0.5 * hold["total_cost"], (bc, hold)
+
+    # the teacher's labels invert exactly the map the training stack applies
+    stack = policy.spec.make_env(target=target)
+    _, info = stack.reset(seed=0)
+    a = np.array([0.3, -0.9, 0.0, 1.0], np.float32)
+    g = stack.unwrapped.gravity_compensation(info["q0"])
+    low, high = np.full(4, -15.0), np.full(4, 15.0)
+    np.testing.assert_allclose(stack.step(a)[4]["torque"], agent_torque(a, g, low, high), atol=1e-5)
+    np.testing.assert_allclose(action_label(agent_torque(a, g, low, high), g, low, high), a, atol=1e-6)
+    with pytest.raises(ValueError, match="n_targets"):
+        Teacher(policy.spec, 0, np.random.default_rng(0))

@@ -1,11 +1,13 @@
 """Evaluate a trained agent on the paper's three targets with the raw cost, through the Policy interface.
 
-    python -m train.evaluate runs/WamReach4-v0__sac_main__1/agent.zip [--baseline]
+    python -m train.evaluate runs/WamReach4-v0__sac_main__1/agent.zip [--baseline] [--ilqg]
 
 Prints one JSON line per target: ``target_error_mm``, ``energy_abs`` (N m, the paper's Fig. 6 energy),
 ``total_cost`` (the paper's v*), for the agent and, with ``--baseline``, for the gravity-compensation-only
 controller u = g(q) (the arm stays at q0). The episode runs on the raw env with the model's frame_skip, one
-``policy.act`` per env step.
+``policy.act`` per env step. ``--ilqg`` adds the paper's controller (multi-resolution ILQG at 500 Hz, as in
+``wam-ofc reproduce``) on the same targets and each agent row gains ``cost_vs_ilqg``, the ratio of the
+agent's total cost to ILQG's (the goal of the RL comparison is <= 1.5).
 """
 
 from __future__ import annotations
@@ -60,10 +62,21 @@ def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("model", help="SB3 .zip with its JSON sidecar")
     p.add_argument("--baseline", action="store_true", help="also evaluate u = g(q)")
+    p.add_argument("--ilqg", action="store_true", help="also evaluate ILQG at 500 Hz and print cost ratios")
     a = p.parse_args(argv)
     policy = SB3Policy.load(a.model)
     env = policy.make_env()
     rows = evaluate(policy, env)
+    if a.ilqg:
+        import gymnasium as gym
+
+        from wam_ofc_gym.policies.ilqg import ILQGPolicy
+
+        env1 = gym.make(policy.spec.env_id, frame_skip=1)
+        ref = evaluate(ILQGPolicy(env1, multires=True), env1, label="ilqg")
+        for row, r in zip(rows, ref):
+            row["cost_vs_ilqg"] = round(row["total_cost"] / r["total_cost"], 3)
+        rows += ref
     if a.baseline:
         rows += evaluate(GravityHold(env), env, label="gravity_hold")
     for row in rows:

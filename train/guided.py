@@ -66,13 +66,18 @@ class Args(TrainArgs):
     """PPO clip range for fine-tuning"""
 
 
-def action_label(u: np.ndarray, g: np.ndarray, low: np.ndarray, high: np.ndarray) -> np.ndarray:
-    """Invert the agent's action map: applied torque ``u`` (N m) -> agent action in [-1, 1]^nu.
+def agent_torque(a: np.ndarray, g: np.ndarray, low: np.ndarray, high: np.ndarray) -> np.ndarray:
+    """The training stack's action map: agent action in [-1, 1]^nu -> applied torque, N m.
 
-    The stack maps an action a to ``low + (high - low)(a + 1)/2 + g(q)`` (N m), with ``[low, high]`` the
-    agent's torque box about g(q) (:class:`~wam_ofc_gym.wrappers.TorqueLimit`); labels outside the box are
-    clipped to it.
+    ``low + (high - low)(a + 1)/2 + g(q)``, with ``[low, high]`` the agent's torque box about g(q) (N m) and
+    ``g`` the gravity compensation of the decision step's posture (N m); the env then clips to ``ctrlrange``.
     """
+    return np.asarray(low) + (np.asarray(high) - low) * (np.asarray(a) + 1.0) / 2.0 + np.asarray(g)
+
+
+def action_label(u: np.ndarray, g: np.ndarray, low: np.ndarray, high: np.ndarray) -> np.ndarray:
+    """Invert :func:`agent_torque`: applied torque ``u`` (N m) -> agent action in [-1, 1]^nu (labels outside
+    the agent's box, :class:`~wam_ofc_gym.wrappers.TorqueLimit`, are clipped to it)."""
     a = 2.0 * (np.asarray(u) - np.asarray(g) - low) / (high - low) - 1.0
     return np.clip(a, -1.0, 1.0)
 
@@ -151,7 +156,7 @@ class Teacher:
 
     def from_agent(self, a: np.ndarray, obs: np.ndarray) -> np.ndarray:
         """Agent action -> applied torque (N m), exactly as the training stack maps it."""
-        return self.low + (self.high - self.low) * (np.asarray(a) + 1.0) / 2.0 + self._g(obs)
+        return agent_torque(a, self._g(obs), self.low, self.high)
 
 
 def _fit(params, loss_fn, n: int, epochs: int, batch: int, lr: float, seed: int) -> float:
@@ -239,7 +244,7 @@ def make_pretrain(args: Args):
                 return ((policy.predict_values(Oc[idx]).squeeze(-1) - Rc[idx]) ** 2).mean()
 
             critic = _fit(vparams, v_loss, len(Oc), 50, args.bc_batch, 1e-3, args.seed)
-        return {"targets": int(args.n_targets), "plan_time_s": round(t_plan, 1),
+        return {"targets": targets.round(6).tolist(), "plan_time_s": round(t_plan, 1),
                 "plan_cost_mean": round(float(np.mean(teacher.plan_costs)), 2), "dagger": rounds,
                 "critic_mse": critic}
 

@@ -31,7 +31,6 @@ from __future__ import annotations
 import json
 import os
 import platform
-import tempfile
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -41,6 +40,7 @@ import mujoco
 import numpy as np
 
 from .envs.perturbation import Obstacle, Perturbations
+from .fileio import atomic_write_text
 from .ilqg import solve
 from .metrics import aggregate, contact_profile
 from .policies.ilqg import ILQGPolicy
@@ -196,13 +196,6 @@ def _fmt(mean: float, std: float, digits: int = 3) -> str:
     return f"{mean:.{digits}f} ± {std:.{digits}f}"
 
 
-def _atomic_write_text(path: Path, text: str) -> None:
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    with os.fdopen(fd, "w") as f:
-        f.write(text)
-    os.replace(tmp, path)
-
-
 def reproduce(
     out: str | os.PathLike = "results",
     *,
@@ -355,8 +348,8 @@ def reproduce(
         dt = 0.002
         P.fig7_compliance(np.arange(1, len(traces["ilqg"][0]) + 1) * dt, traces, out / "fig7_compliance.png")
 
-    _atomic_write_text(out / "results.json", json.dumps(results, indent=1, sort_keys=True, default=float))
-    _atomic_write_text(out / "results.md", render_markdown(results))
+    atomic_write_text(out / "results.json", json.dumps(results, indent=1, sort_keys=True, default=float))
+    atomic_write_text(out / "results.md", render_markdown(results))
     return results
 
 

@@ -43,6 +43,7 @@ import mujoco
 import numpy as np
 from gymnasium.wrappers import RescaleAction
 
+from .fileio import atomic_write_text
 from .model import gravity_compensation
 
 #: Version of the sidecar format written by :meth:`RLEnvSpec.save`.
@@ -219,9 +220,7 @@ class RLEnvSpec:
 
     def write(self, path: str | Path) -> Path:
         """Write this spec as JSON to exactly ``path``; returns it."""
-        path = Path(path)
-        path.write_text(json.dumps({"version": SPEC_VERSION, **asdict(self)}, indent=2) + "\n")
-        return path
+        return atomic_write_text(path, json.dumps({"version": SPEC_VERSION, **asdict(self)}, indent=2) + "\n")
 
     def save(self, model_path: str | Path) -> Path:
         """Write the sidecar of ``model_path`` (``agent.zip`` -> ``agent.json``); returns its path."""

@@ -33,8 +33,6 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import json
-import os
-import tempfile
 import time
 import zipfile
 from collections import OrderedDict
@@ -43,6 +41,7 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
+from ..fileio import atomic_open
 from ..ilqg import ILQGConfig, Solution, solve
 from ..problem import InitLibrary, ReachProblem, make_problem, solve_multires
 from ..tasks import Target
@@ -336,17 +335,8 @@ class ILQGPolicy(PolicyBase):
             path = path.with_name(path.name + ".npz")
         path.parent.mkdir(parents=True, exist_ok=True)
         meta = json.dumps(self.metadata(), sort_keys=True)
-        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-        try:
-            with os.fdopen(fd, "wb") as f:
-                np.savez(f, xs=self.plan.xs, us=self.plan.us, K=self.plan.K, metadata=np.array(meta))
-                f.flush()
-                os.fsync(f.fileno())
-            os.replace(tmp, path)
-        except BaseException:
-            if os.path.exists(tmp):
-                os.unlink(tmp)
-            raise
+        with atomic_open(path, "wb") as f:
+            np.savez(f, xs=self.plan.xs, us=self.plan.us, K=self.plan.K, metadata=np.array(meta))
         return path
 
     @classmethod
