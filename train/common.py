@@ -241,8 +241,9 @@ def train(args: TrainArgs, algo: str, algo_cls, algo_kwargs_override: dict | Non
     (run / "checkpoints").mkdir(exist_ok=True)
     spec.write(run / "checkpoints" / DIR_SIDECAR)
     spec.save(run / "agent.zip")
-    (run / "args.json").write_text(json.dumps({"args": dataclasses.asdict(args), "env": env_cfg, "algo": algo_kwargs}, indent=2) + "\n")
-    print(f"run {run}: {json.dumps(env_cfg)}\n{algo}: {json.dumps(algo_kwargs)}", file=sys.stderr)
+    (run / "args.json").write_text(json.dumps({"args": dataclasses.asdict(args), "env": env_cfg, "algo": algo_kwargs},
+                                              indent=2, default=str) + "\n")
+    print(f"run {run}: {json.dumps(env_cfg)}\n{algo}: {json.dumps(algo_kwargs, default=str)}", file=sys.stderr)
 
     model = algo_cls("MlpPolicy", venv, seed=args.seed, device="cpu", verbose=args.verbose,
                      tensorboard_log=tensorboard_dir(run), **algo_kwargs)

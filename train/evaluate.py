@@ -35,18 +35,25 @@ class GravityHold:
 
 
 def run_episode(env, policy, target: str, seed: int = 0) -> dict:
-    """One episode to ``target``; returns the last step's metrics (target_error_mm, energy_abs, total_cost)."""
+    """One episode to ``target``; returns the last step's metrics (target_error_mm, energy_abs, total_cost)
+    and ``cost_terms``: the total cost split by term (the env's ``reward_*`` info, summed and negated)."""
     obs, info = env.reset(seed=seed, options={"target": target})
     policy.reset(obs, info)
     terminated = truncated = False
     ret = 0.0
+    terms: dict[str, float] = {}
     while not (terminated or truncated):
         obs, r, terminated, truncated, info = env.step(policy.act(obs))
         ret += r
+        for key, value in info.items():
+            if key.startswith("reward_"):
+                terms[key[7:]] = terms.get(key[7:], 0.0) - value
     return {
         "target": target, "target_error_mm": round(1e3 * info["target_error"], 3),
         "energy_abs": round(float(info["energy_abs"]), 1), "total_cost": round(float(info["total_cost"]), 2),
         "return_check": bool(np.isclose(-ret, info["total_cost"])),
+        "final_speed": round(float(np.linalg.norm(obs[env.unwrapped.obs_slices["qvel"]])), 4),
+        "cost_terms": {k: round(v, 2) for k, v in terms.items() if v != 0.0},
     }
 
 

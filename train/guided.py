@@ -11,8 +11,9 @@ Koltun, ICML 2013):
    (:data:`~wam_ofc_gym.tasks.RANDOM_TARGET_BOX`, never the paper's targets on purpose), one
    :class:`~wam_ofc_gym.policies.ilqg.ILQGPolicy` plan each, solved on the agent's own decision grid
    (``frame_skip``), so its u = ū_k + L_k (x − x̄_k) is a torque the agent can express.
-2. **DAgger** (Ross et al., 2011). Round 0 rolls out the teacher; every later round rolls out the current
-   student, and the teacher labels every visited state. The episodes carry the trial perturbations of
+2. **DAgger** (Ross et al., 2011). Round 0 rolls out the teacher; round r >= 1 rolls out the mixture that
+   applies the teacher's action with probability ``dagger_beta``^r and the current student's otherwise, and
+   the teacher labels every visited state. The episodes carry the trial perturbations of
    :func:`~wam_ofc_gym.rollout.trial_perturbations` and, in rollouts of the student, Gaussian action noise,
    so the data cover the states around the reaches. The policy's mean action is fitted to the aggregated
    labels by mean squared error (in the agent's [-1, 1] units).
@@ -48,6 +49,8 @@ class Args(TrainArgs):
     """rounds of data collection (round 0: teacher rollouts; then student rollouts labelled by the teacher)"""
     episodes_per_target: int = 2
     """perturbed episodes per target and round"""
+    dagger_beta: float = 0.5
+    """in round r >= 1 each step applies the teacher's action with probability beta^r (Ross et al.'s mixture)"""
     action_noise: float = 0.05
     """std of the Gaussian noise on the student's action in DAgger rollouts (agent units, [-1, 1] = the box)"""
     bc_epochs: int = 30
@@ -61,9 +64,13 @@ class Args(TrainArgs):
     finetune_log_std: float = -3.0
     """log std of PPO's Gaussian policy at the start of fine-tuning (agent units)"""
     finetune_lr: float = 3e-5
-    """PPO learning rate for fine-tuning"""
+    """PPO learning rate at the start of fine-tuning"""
+    finetune_lr_final: float | None = None
+    """if set, the learning rate falls linearly to this value over --total-timesteps (unset: constant)"""
     finetune_clip: float = 0.1
     """PPO clip range for fine-tuning"""
+    finetune_target_kl: float = 0.0
+    """PPO's target_kl for fine-tuning: stop an update's epochs once the KL divergence passes 1.5x this (0: off)"""
 
 
 def agent_torque(a: np.ndarray, g: np.ndarray, low: np.ndarray, high: np.ndarray) -> np.ndarray:
@@ -128,13 +135,16 @@ class Teacher:
         u = self.env.unwrapped
         return u.gravity_compensation(obs[u.obs_slices["qpos"]])
 
-    def rollouts(self, student, n_episodes: int, rng: np.random.Generator, noise: float):
+    def rollouts(self, student, n_episodes: int, rng: np.random.Generator, noise: float, beta: float = 0.0):
         """Run ``n_episodes`` perturbed episodes per target; returns (obs (M, n_obs), labels (M, nu) in agent
         units, mean total cost of the episodes).
 
         ``student`` is ``None`` (the teacher acts) or ``obs -> agent action``; ``noise`` is the std of the
-        Gaussian noise added to the student's action.
+        Gaussian noise added to the student's action; with probability ``beta`` a step applies the teacher's
+        action instead (DAgger's mixture policy).
         """
+        if not 0.0 <= beta <= 1.0:
+            raise ValueError(f"beta must be in [0, 1], got {beta!r}")
         obs_list, lab_list, costs = [], [], []
         env, policy = self.env, self.policy
         for t in self.targets:
@@ -146,7 +156,7 @@ class Teacher:
                     a_t = action_label(policy.act(obs), self._g(obs), self.low, self.high)
                     obs_list.append(obs.copy())
                     lab_list.append(a_t)
-                    if student is None:
+                    if student is None or (beta > 0.0 and rng.random() < beta):
                         a = a_t
                     else:
                         a = np.clip(student(obs) + noise * rng.standard_normal(a_t.shape), -1.0, 1.0)
@@ -202,7 +212,7 @@ def make_pretrain(args: Args):
         data_o, data_a, rounds = [], [], []
         for r in range(args.dagger_rounds):
             o, a, cost = teacher.rollouts(None if r == 0 else student, args.episodes_per_target, rng,
-                                          args.action_noise)
+                                          args.action_noise, args.dagger_beta ** r)
             data_o.append(o)
             data_a.append(a)
             O = torch.as_tensor(np.concatenate(data_o), dtype=torch.float32)
@@ -257,7 +267,14 @@ def main(argv: list[str] | None = None, args: Args | None = None):
 
     args = parse_args(Args, argv) if args is None else args
     # ALGO LOGIC: PPO from hyperparams.yml, with the fine-tuning overrides
-    override = {"learning_rate": args.finetune_lr, "clip_range": args.finetune_clip}
+    lr = args.finetune_lr
+    if args.finetune_lr_final is not None:
+        from stable_baselines3.common.utils import get_linear_fn
+
+        lr = get_linear_fn(args.finetune_lr, args.finetune_lr_final, 1.0)  # over the whole total_timesteps
+    override = {"learning_rate": lr, "clip_range": args.finetune_clip}
+    if args.finetune_target_kl > 0:
+        override["target_kl"] = args.finetune_target_kl
     return train(args, "ppo", PPO, override, pretrain=make_pretrain(args))
 
 
