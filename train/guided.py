@@ -1,6 +1,6 @@
 """ILQG-guided RL: imitate ILQG on random targets (DAgger), then fine-tune with PPO on the paper's cost.
 
-    python -m train.guided --env-id WamReach4-v0 --seed 1 --max-minutes 30
+    python -m train.guided --env-id WamReach4-v0 --seed 1
 
 Plain RL from scratch (``train/ppo.py``, ``train/sac.py``) has to discover the reach by trial and error. This
 script starts the same SB3 PPO agent (same env stack, same observation, same [-1, 1] torque actions about
@@ -43,6 +43,9 @@ from train.common import TrainArgs, parse_args, train
 class Args(TrainArgs):
     """ILQG-guided PPO on a WAM reaching env (unset values come from train/hyperparams.yml)."""
 
+    total_timesteps: int | None = 1200000
+    """agent decisions of PPO fine-tuning after the imitation (0: imitation only)"""
+
     n_targets: int = 64
     """random training targets with one ILQG plan each"""
     dagger_rounds: int = 5
@@ -65,11 +68,11 @@ class Args(TrainArgs):
     """log std of PPO's Gaussian policy at the start of fine-tuning (agent units)"""
     finetune_lr: float = 3e-5
     """PPO learning rate at the start of fine-tuning"""
-    finetune_lr_final: float | None = None
-    """if set, the learning rate falls linearly to this value over --total-timesteps (unset: constant)"""
+    finetune_lr_final: float | None = 0.0
+    """the learning rate falls linearly from --finetune-lr to this over --total-timesteps (equal values: constant)"""
     finetune_clip: float = 0.1
     """PPO clip range for fine-tuning"""
-    finetune_target_kl: float = 0.0
+    finetune_target_kl: float = 0.01
     """PPO's target_kl for fine-tuning: stop an update's epochs once the KL divergence passes 1.5x this (0: off)"""
 
 
