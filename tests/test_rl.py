@@ -258,3 +258,29 @@ def test_guided_imitation_smoke(tmp_path):
     np.testing.assert_allclose(action_label(agent_torque(a, g, low, high), g, low, high), a, atol=1e-6)
     with pytest.raises(ValueError, match="n_targets"):
         Teacher(policy.spec, 0, np.random.default_rng(0))
+
+
+def test_select_by_validation_targets(trained, tmp_path):
+    """train/select.py: candidates in step order (numeric), the choice is copied with its sidecar and loads."""
+    import shutil
+
+    from train.select import candidates, main, validation_targets
+
+    run, _ = trained
+    work = tmp_path / "run"
+    shutil.copytree(run, work)
+    (work / "checkpoints").mkdir(exist_ok=True)
+    for n in (1000, 200):
+        shutil.copyfile(work / "agent.zip", work / "checkpoints" / f"agent_{n}_steps.zip")
+    names = [str(p.relative_to(work)) for p in candidates(work)]
+    assert names == ["checkpoints/agent_200_steps.zip", "checkpoints/agent_1000_steps.zip", "agent.zip"]
+    choice = main([str(work), "--n-targets", "2"])
+    assert choice["selected"] == "checkpoints/agent_200_steps.zip"  # identical copies: the first is kept
+    policy = SB3Policy.load(work / "agent_selected.zip")
+    assert policy.spec == RLEnvSpec.load(work / "agent.zip")
+    box = np.array([[0.40, 0.60], [-0.35, 0.35], [0.10, 0.40]])
+    for t in validation_targets(5, 0):
+        assert np.all((box[:, 0] <= t) & (t <= box[:, 1]))
+    np.testing.assert_array_equal(validation_targets(3, 7), validation_targets(3, 7))
+    with pytest.raises(ValueError, match="n_targets"):
+        validation_targets(0, 0)

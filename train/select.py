@@ -1,0 +1,81 @@
+"""Pick a run's agent by its cost on held-out validation targets, never on the paper's test targets.
+
+    python -m train.select runs/WamReach4-v0__guided__1 [--n-targets 20] [--seed 123]
+
+Candidates: ``agent_bc.zip`` (if any), every ``checkpoints/agent_<n>_steps.zip`` and ``agent.zip``. Each runs
+one noise-free episode to each of ``--n-targets`` targets drawn (seeded) from the training box
+:data:`~wam_ofc_gym.tasks.RANDOM_TARGET_BOX`; the candidate with the lowest mean total cost is copied to
+``<run>/agent_selected.zip`` with its sidecar. One JSON line per candidate, then the choice. The paper's
+targets are evaluated too, for information only; SB3's ``best_model.zip`` of the run was picked *on* the
+paper's targets by ``EvalCallback`` and is therefore an optimistic number.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import re
+from pathlib import Path
+
+import numpy as np
+
+from train.common import PAPER_TARGETS
+from train.evaluate import run_episode
+
+
+def validation_targets(n: int, seed: int) -> list[np.ndarray]:
+    """``n`` (3,) target positions (m) drawn with ``default_rng(seed)`` from the training box."""
+    from wam_ofc_gym.tasks import resolve_target
+
+    if n < 1:
+        raise ValueError(f"n_targets must be >= 1, got {n!r}")
+    rng = np.random.default_rng(seed)
+    return [resolve_target("random", with_orientation=False, reach=np.inf, rng=rng).pos for _ in range(n)]
+
+
+def candidates(run: Path) -> list[Path]:
+    """The run's model files in training order: imitation-only, checkpoints by step, final."""
+    ckpts = sorted((run / "checkpoints").glob("agent_*_steps.zip"), key=lambda p: int(re.findall(r"_(\d+)_steps", p.name)[0]))
+    files = [run / "agent_bc.zip"] + ckpts + [run / "agent.zip"]
+    return [f for f in files if f.exists()]
+
+
+def main(argv=None) -> dict:
+    """Command line: evaluate the candidates, copy the best to ``agent_selected.zip``; returns the choice."""
+    from wam_ofc_gym.fileio import atomic_open
+    from wam_ofc_gym.policies.sb3 import SB3Policy
+    from wam_ofc_gym.wrappers import RLEnvSpec
+
+    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    p.add_argument("run", help="run directory written by train/*.py")
+    p.add_argument("--n-targets", type=int, default=20, help="validation targets (default 20)")
+    p.add_argument("--seed", type=int, default=123, help="seed of the validation targets (default 123)")
+    a = p.parse_args(argv)
+    run = Path(a.run)
+    files = candidates(run)
+    if not files:
+        raise SystemExit(f"no agent files in {run}")
+    targets = validation_targets(a.n_targets, a.seed)
+    rows = []
+    for f in files:
+        policy = SB3Policy.load(f)
+        env = policy.make_env()
+        val = [run_episode(env, policy, t)["total_cost"] for t in targets]
+        paper = [run_episode(env, policy, t)["total_cost"] for t in PAPER_TARGETS]
+        rows.append({"file": str(f.relative_to(run)), "validation_mean_cost": round(float(np.mean(val)), 2),
+                     "validation_median_cost": round(float(np.median(val)), 2),
+                     "paper_mean_cost": round(float(np.mean(paper)), 2)})
+        print(json.dumps(rows[-1]), flush=True)
+    best = min(rows, key=lambda r: r["validation_mean_cost"])
+    src = run / best["file"]
+    dst = run / "agent_selected.zip"
+    with atomic_open(dst, "wb") as f:  # an earlier selection is replaced only by a complete file
+        f.write(src.read_bytes())
+    RLEnvSpec.load(src).save(dst)
+    choice = {"selected": best["file"], "copied_to": str(dst), "validation_targets": a.n_targets, "seed": a.seed}
+    print(json.dumps(choice))
+    return choice
+
+
+if __name__ == "__main__":
+    main()
