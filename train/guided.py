@@ -272,9 +272,9 @@ def main(argv: list[str] | None = None, args: Args | None = None):
     # ALGO LOGIC: PPO from hyperparams.yml, with the fine-tuning overrides
     lr = args.finetune_lr
     if args.finetune_lr_final is not None:
-        from stable_baselines3.common.utils import get_linear_fn
+        from stable_baselines3.common.utils import LinearSchedule
 
-        lr = get_linear_fn(args.finetune_lr, args.finetune_lr_final, 1.0)  # over the whole total_timesteps
+        lr = LinearSchedule(args.finetune_lr, args.finetune_lr_final, 1.0)  # over the whole total_timesteps
     override = {"learning_rate": lr, "clip_range": args.finetune_clip}
     if args.finetune_target_kl > 0:
         override["target_kl"] = args.finetune_target_kl
