@@ -556,14 +556,7 @@ def test_nan_dynamics_step_rejected_and_initial_nan_raises():
         def step(self, k, x, u):
             if abs(u[0]) > 1.0:
                 return np.full(2, np.nan)
-            return super().step(k, x, u)
-
-        def rollout(self, x0, us):
-            xs = np.empty((self.N + 1, 2))
-            xs[0] = x0
-            for k in range(self.N):
-                xs[k + 1] = self.step(k, xs[k], us[k])
-            return xs
+            return super().step(k, x, u)  # the inherited rollout calls this step
 
     prob = Blowup()
     sol = solve(prob, np.zeros(2), np.zeros((prob.N, 1)), ILQGConfig(max_iter=30))

@@ -25,6 +25,7 @@ from dataclasses import dataclass, fields, replace
 import mujoco
 import numpy as np
 
+from .config import dataclass_from_any
 from .tasks import Target
 
 
@@ -64,17 +65,7 @@ class CostWeights:
     @classmethod
     def from_any(cls, value) -> "CostWeights":
         """Accept a :class:`CostWeights`, a mapping of overrides, or ``None`` (defaults)."""
-        if value is None:
-            return cls()
-        if isinstance(value, cls):
-            return value
-        if isinstance(value, dict):
-            names = {f.name for f in fields(cls)}
-            unknown = set(value) - names
-            if unknown:
-                raise ValueError(f"unknown cost weight(s) {sorted(unknown)}; allowed: {sorted(names)}")
-            return cls(**value)
-        raise ValueError(f"cost_weights must be a CostWeights or a dict, got {type(value).__name__}")
+        return dataclass_from_any(cls, value, arg="cost_weights", what="cost weight")
 
 
 @dataclass(frozen=True)

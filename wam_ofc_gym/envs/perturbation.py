@@ -8,9 +8,11 @@ torque u that the cost and the energy metrics count.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 
 import numpy as np
+
+from ..config import dataclass_from_any
 
 
 @dataclass(frozen=True)
@@ -114,17 +116,7 @@ class Perturbations:
     @classmethod
     def from_any(cls, value) -> "Perturbations":
         """Accept a :class:`Perturbations`, a mapping of its fields, or ``None`` (no perturbation)."""
-        if value is None:
-            return cls()
-        if isinstance(value, cls):
-            return value
-        if isinstance(value, dict):
-            names = {f.name for f in fields(cls)}
-            unknown = set(value) - names
-            if unknown:
-                raise ValueError(f"unknown perturbation(s) {sorted(unknown)}; allowed: {sorted(names)}")
-            return cls(**value)
-        raise ValueError(f"perturbations must be a Perturbations or a dict, got {type(value).__name__}")
+        return dataclass_from_any(cls, value, arg="perturbations", what="perturbation")
 
     def stds(self, nv: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Per-joint (torque, qpos, qvel) noise stds, each (nv,)."""
