@@ -232,7 +232,8 @@ def test_guided_imitation_smoke(tmp_path):
     """train/guided.py: one ILQG-planned target, DAgger, critic fit; no PPO steps. The imitating agent ends
     far closer to the target than holding still, its file loads as a policy, and the action map inverts."""
     from train.evaluate import GravityHold
-    from train.guided import Args, Teacher, action_label, agent_torque, main
+    from train.guided import Args, Teacher, action_label, main
+    from wam_ofc_gym.wrappers import unscale_action
 
     args = Args(n_targets=1, dagger_rounds=2, episodes_per_target=1, bc_epochs=500, critic_episodes=2,
                 total_timesteps=0, n_envs=2, run_dir=str(tmp_path), progress_bar=False, eval_freq=10**9,
@@ -255,9 +256,11 @@ def test_guided_imitation_smoke(tmp_path):
     _, info = stack.reset(seed=0)
     a = np.array([0.3, -0.9, 0.0, 1.0], np.float32)
     g = stack.unwrapped.gravity_compensation(info["q0"])
-    low, high = np.full(4, -15.0), np.full(4, 15.0)
-    np.testing.assert_allclose(stack.step(a)[4]["torque"], agent_torque(a, g, low, high), atol=1e-5)
-    np.testing.assert_allclose(action_label(agent_torque(a, g, low, high), g, low, high), a, atol=1e-6)
+    low, high = policy.spec.agent_box(stack)
+    np.testing.assert_array_equal(low, np.full(4, -15.0))
+    np.testing.assert_array_equal(high, np.full(4, 15.0))
+    np.testing.assert_allclose(stack.step(a)[4]["torque"], unscale_action(a, low, high) + g, atol=1e-5)
+    np.testing.assert_allclose(action_label(unscale_action(a, low, high) + g, g, low, high), a, atol=1e-6)
     with pytest.raises(ValueError, match="n_targets"):
         Teacher(policy.spec, 0, np.random.default_rng(0))
 

@@ -37,6 +37,7 @@ from pathlib import Path
 import numpy as np
 
 from train.common import TrainArgs, parse_args, train
+from wam_ofc_gym.wrappers import unscale_action
 
 
 @dataclass
@@ -76,18 +77,11 @@ class Args(TrainArgs):
     """PPO's target_kl for fine-tuning: stop an update's epochs once the KL divergence passes 1.5x this (0: off)"""
 
 
-def agent_torque(a: np.ndarray, g: np.ndarray, low: np.ndarray, high: np.ndarray) -> np.ndarray:
-    """The training stack's action map: agent action in [-1, 1]^nu -> applied torque, N m.
-
-    ``low + (high - low)(a + 1)/2 + g(q)``, with ``[low, high]`` the agent's torque box about g(q) (N m) and
-    ``g`` the gravity compensation of the decision step's posture (N m); the env then clips to ``ctrlrange``.
-    """
-    return np.asarray(low) + (np.asarray(high) - low) * (np.asarray(a) + 1.0) / 2.0 + np.asarray(g)
-
-
 def action_label(u: np.ndarray, g: np.ndarray, low: np.ndarray, high: np.ndarray) -> np.ndarray:
-    """Invert :func:`agent_torque`: applied torque ``u`` (N m) -> agent action in [-1, 1]^nu (labels outside
-    the agent's box, :class:`~wam_ofc_gym.wrappers.TorqueLimit`, are clipped to it)."""
+    """Invert the training stack's action map ``u = unscale_action(a, low, high) + g(q)``
+    (:func:`~wam_ofc_gym.wrappers.unscale_action`): applied torque ``u`` (N m), gravity compensation ``g``
+    (N m) and the agent's box ``[low, high]`` about g(q) (N m) -> agent action in [-1, 1]^nu (labels outside
+    the box, :class:`~wam_ofc_gym.wrappers.TorqueLimit`, are clipped to it)."""
     a = 2.0 * (np.asarray(u) - np.asarray(g) - low) / (high - low) - 1.0
     return np.clip(a, -1.0, 1.0)
 
@@ -111,20 +105,14 @@ class Teacher:
 
         from wam_ofc_gym.policies.ilqg import ILQGPolicy
         from wam_ofc_gym.rollout import trial_perturbations
-        from wam_ofc_gym.tasks import resolve_target
+        from wam_ofc_gym.tasks import random_positions
 
-        if n_targets < 1:
-            raise ValueError(f"n_targets must be >= 1, got {n_targets!r}")
         self.env = gym.make(spec.env_id, frame_skip=spec.frame_skip)
         u = self.env.unwrapped
-        self.targets = np.array([resolve_target("random", with_orientation=False, reach=u.reach, rng=rng).pos
-                                 for _ in range(n_targets)])
-        self.low, self.high = u.action_space.low.astype(float), u.action_space.high.astype(float)
-        if spec.torque_limit is not None:
-            self.low, self.high = np.maximum(self.low, -spec.torque_limit), np.minimum(self.high, spec.torque_limit)
-        dof = self.env.unwrapped.model.nu
-        self.perturbations = trial_perturbations(dof)
-        plan_dt = spec.frame_skip * float(self.env.unwrapped.model.opt.timestep)
+        self.targets = random_positions(n_targets, rng)
+        self.low, self.high = spec.agent_box(u)
+        self.perturbations = trial_perturbations(u.model.nu)
+        plan_dt = spec.frame_skip * float(u.model.opt.timestep)
         coarse = plan_dt * max(1, int(round(0.04 / plan_dt)))
         self.policy = ILQGPolicy(self.env, multires=True, coarse_dt=coarse, init="library",
                                  cache_size=len(self.targets) + 1)
@@ -169,7 +157,7 @@ class Teacher:
 
     def from_agent(self, a: np.ndarray, obs: np.ndarray) -> np.ndarray:
         """Agent action -> applied torque (N m), exactly as the training stack maps it."""
-        return agent_torque(a, self._g(obs), self.low, self.high)
+        return unscale_action(a, self.low, self.high) + self._g(obs)
 
 
 def _fit(params, loss_fn, n: int, epochs: int, batch: int, lr: float, seed: int) -> float:

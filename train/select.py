@@ -25,12 +25,9 @@ from train.evaluate import run_episode
 
 def validation_targets(n: int, seed: int) -> list[np.ndarray]:
     """``n`` (3,) target positions (m) drawn with ``default_rng(seed)`` from the training box."""
-    from wam_ofc_gym.tasks import resolve_target
+    from wam_ofc_gym.tasks import random_positions
 
-    if n < 1:
-        raise ValueError(f"n_targets must be >= 1, got {n!r}")
-    rng = np.random.default_rng(seed)
-    return [resolve_target("random", with_orientation=False, reach=np.inf, rng=rng).pos for _ in range(n)]
+    return list(random_positions(n, np.random.default_rng(seed)))
 
 
 def candidates(run: Path) -> list[Path]:

@@ -122,6 +122,18 @@ def resolve_target(spec, *, with_orientation: bool, reach: float, rng: np.random
     return Target(pos=pos, rot=rot, name=name)
 
 
+def random_positions(n: int, rng: np.random.Generator) -> np.ndarray:
+    """(n, 3) target positions, m, drawn one after another as ``target="random"`` draws them (uniform in
+    :data:`RANDOM_TARGET_BOX`), for goal-conditioned training and validation sets.
+
+    Raises:
+        ValueError: ``n`` < 1.
+    """
+    if n < 1:
+        raise ValueError(f"n_targets must be >= 1, got {n!r}")
+    return np.array([resolve_target("random", with_orientation=False, reach=np.inf, rng=rng).pos for _ in range(n)])
+
+
 def ypr_error(rot: np.ndarray, rot_target: np.ndarray) -> np.ndarray:
     """Yaw, pitch, roll of the rotation error, as Table IV reports it.
 

@@ -84,6 +84,14 @@ class GravityCompensatedAction(gym.ActionWrapper):
         return np.asarray(action, dtype=np.float64) + gravity_compensation(self._model, q, self._scratch)
 
 
+def limited_box(low, high, limit: float | None) -> tuple[np.ndarray, np.ndarray]:
+    """The torque box [max(low, -limit), min(high, limit)] (N m, float64); ``limit=None``: [low, high]."""
+    low, high = np.asarray(low, dtype=np.float64), np.asarray(high, dtype=np.float64)
+    if limit is None:
+        return low.copy(), high.copy()
+    return np.maximum(low, -float(limit)), np.minimum(high, float(limit))
+
+
 class TorqueLimit(gym.ActionWrapper):
     """Narrow the action box to [-min(limit, -low), min(limit, high)] N m per joint; actions are clipped to it.
 
@@ -98,8 +106,7 @@ class TorqueLimit(gym.ActionWrapper):
         if not (isinstance(limit, (int, float, np.floating, np.integer)) and np.isfinite(limit) and limit > 0):
             raise ValueError(f"torque_limit must be a finite number > 0 (N m), got {limit!r}")
         box = env.action_space
-        self._low = np.maximum(box.low.astype(np.float64), -float(limit))
-        self._high = np.minimum(box.high.astype(np.float64), float(limit))
+        self._low, self._high = limited_box(box.low, box.high, limit)
         self.action_space = gym.spaces.Box(self._low.astype(box.dtype), self._high.astype(box.dtype), dtype=box.dtype)
 
     def action(self, action):
@@ -246,6 +253,12 @@ class RLEnvSpec:
         if unknown:
             raise ValueError(f"sidecar {path} has unknown keys {sorted(unknown)}; allowed: {sorted(known)}")
         return cls(**data)
+
+    def agent_box(self, env: gym.Env) -> tuple[np.ndarray, np.ndarray]:
+        """(low, high), each (nu,) N m: the torque box that the agent's [-1, 1] maps onto for ``env`` (the
+        raw env's torque box narrowed by :attr:`torque_limit`; relative to g(q) if gravity-compensated)."""
+        box = env.unwrapped.action_space
+        return limited_box(box.low, box.high, self.torque_limit)
 
     def make_env(self, *, monitor: bool = False, scale_reward: bool = False, **overrides) -> gym.Env:
         """The wrapped env of this spec (see :func:`make_rl_env`); ``overrides`` update ``env_kwargs``.

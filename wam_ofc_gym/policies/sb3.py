@@ -74,11 +74,7 @@ class SB3Policy(PolicyBase):
         self.spec = spec
         self.layout = ObsLayout.from_env(env)
         self.frame_skip_model = fs_model
-        self._low = np.asarray(u.action_space.low, dtype=np.float64)
-        self._high = np.asarray(u.action_space.high, dtype=np.float64)
-        if spec.torque_limit is not None:  # the agent's box of TorqueLimit
-            self._low = np.maximum(self._low, -spec.torque_limit)
-            self._high = np.minimum(self._high, spec.torque_limit)
+        self._low, self._high = spec.agent_box(u)
         self._mj_model = u.model
         self._scratch = mujoco.MjData(u.model)
         self._held: np.ndarray | None = None
