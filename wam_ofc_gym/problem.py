@@ -189,6 +189,7 @@ def solve_multires(
     track: bool = True,
     config: ILQGConfig = ILQGConfig(),
     coarse_config: ILQGConfig | None = None,
+    callback=None,
     verbose: bool = False,
 ) -> MultiresResult:
     """Multi-resolution solve (section IV-C): coarse solve at ``coarse_dt``, resample, refine on ``problem``.
@@ -220,6 +221,8 @@ def solve_multires(
         coarse_dt: coarse step, s (must divide the task duration; a multiple of the fine step).
         coarse_substeps: MuJoCo steps per coarse step (integer >= 1), see above.
         config / coarse_config: solver options of the refinement / coarse solve (default: ``config``).
+        callback: passed to the refinement's :func:`~wam_ofc_gym.ilqg.solve` (called after every fine
+            iteration with its :class:`~wam_ofc_gym.ilqg.IterLog`).
     """
     dyn = problem.dynamics
     ratio = coarse_dt / problem.dt
@@ -242,7 +245,7 @@ def solve_multires(
         _, us_fine = problem.rollout_closed_loop(x0, xs_ref, us_ref, K, np.zeros_like(us_ref), 0.0)
     else:
         us_fine = np.clip(resample_controls(sol_c.us, problem.N, method), problem.u_min, problem.u_max)
-    sol = solve(problem, x0, us_fine, config, verbose=verbose)
+    sol = solve(problem, x0, us_fine, config, callback=callback, verbose=verbose)
     t2 = time.perf_counter()
     return MultiresResult(sol, sol_c, sol_c.iterations, sol.iterations, t1 - t0, t2 - t1)
 
@@ -297,3 +300,57 @@ class InitLibrary:
             if d < best_d:
                 best, best_d = e, d
         return (None, np.inf) if best is None else (best[3].copy(), best_d)
+
+
+# ------------------------------------------------------------------ the default planner
+@dataclass(frozen=True)
+class ReachPlan:
+    """Result of :func:`plan_reach`.
+
+    Attributes:
+        solution: the fine-grid :class:`~wam_ofc_gym.ilqg.Solution` (the plan).
+        strategy: how it was found (``"multires"``, ``"cold"`` or ``"warm"``).
+        coarse: the coarse solution of a multi-resolution solve (``None`` otherwise).
+        iterations: fine-grid iterations; coarse_iterations: coarse ones (0 if none).
+        time_s: wall-clock seconds of the whole solve.
+    """
+
+    solution: Solution
+    strategy: str
+    coarse: Solution | None
+    iterations: int
+    coarse_iterations: int
+    time_s: float
+
+
+def plan_reach(
+    problem: ReachProblem,
+    x0: np.ndarray,
+    us_init: np.ndarray | None = None,
+    config: ILQGConfig = ILQGConfig(),
+    *,
+    coarse_dt: float = 0.01,
+    callback=None,
+    verbose: bool = False,
+) -> ReachPlan:
+    """The default way to plan a reach: what :class:`~wam_ofc_gym.policies.ilqg.ILQGPolicy` and
+    ``wam-ofc solve`` do without options.
+
+    Args:
+        problem: the fine-grid problem. x0: (nx,) start state (rad, rad/s).
+        us_init: (N, nu) warm start on the fine grid, N m (``None``: no warm start).
+        config: solver options. coarse_dt: coarse step of the multi-resolution solve, s.
+        callback: called after every fine-grid iteration with its :class:`~wam_ofc_gym.ilqg.IterLog`.
+    """
+    t0 = time.perf_counter()
+    x0 = np.asarray(x0, dtype=float)
+    if us_init is not None:
+        sol = solve(problem, x0, us_init, config, callback=callback, verbose=verbose)
+        return ReachPlan(sol, "warm", None, sol.iterations, 0, time.perf_counter() - t0)
+    ratio = coarse_dt / problem.dt
+    if abs(ratio - round(ratio)) < 1e-9 and round(ratio) > 1 and problem.N % int(round(ratio)) == 0:
+        mr = solve_multires(problem, x0, coarse_dt=coarse_dt, config=config, callback=callback, verbose=verbose)
+        return ReachPlan(mr.solution, "multires", mr.coarse, mr.fine_iterations, mr.coarse_iterations,
+                         time.perf_counter() - t0)
+    sol = solve(problem, x0, problem.gravity_guess(x0), config, callback=callback, verbose=verbose)
+    return ReachPlan(sol, "cold", None, sol.iterations, 0, time.perf_counter() - t0)
