@@ -264,9 +264,15 @@ def test_default_config_lq_converges():
     prob = LQProblem(rng)
     x0 = rng.standard_normal(prob.nx)
     sol = solve(prob, x0, np.zeros((prob.N, prob.nu)))
-    _, _, _, us_opt = prob.riccati(x0)
+    _, _, xs_opt, us_opt = prob.riccati(x0)
     assert sol.converged
-    np.testing.assert_allclose(sol.us, us_opt, atol=1e-6)
+    # the default stops once the full step's expected reduction is below tol |cost|
+    c_opt = prob.cost(xs_opt, us_opt)
+    assert c_opt <= sol.cost <= c_opt + ILQGConfig().tol * abs(sol.cost)
+    np.testing.assert_allclose(sol.us, us_opt, atol=1e-4)
+    tight = solve(prob, x0, np.zeros((prob.N, prob.nu)), ILQGConfig(tol=1e-12, grad_tol=1e-12))
+    assert tight.converged
+    np.testing.assert_allclose(tight.us, us_opt, atol=1e-8)
 
 
 # ---------------------------------------------------------------------------------------------------------

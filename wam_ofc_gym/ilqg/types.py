@@ -104,7 +104,7 @@ class ILQGConfig:
     max_iter: int = 500
     """Maximum number of iterations (backward pass + line search), >= 1."""
 
-    tol: float = 1e-6
+    tol: float = 1e-4
     """Convergence ("the cost cannot be significantly decreased", section II-A), dimensionless, >= 0. The
     solver stops (CONVERGED_COST) when, at ``mu <= grad_mu_max``, the expected reduction of the *full* step
     ``-(dV1 + dV2)`` is below ``tol * |cost|``, or when a full step (``alpha = 1``) is accepted and lowers the
@@ -115,11 +115,11 @@ class ILQGConfig:
     """Stop (CONVERGED_GRADIENT) when the feed-forward gradient ``mean_t max_i |k_t,i| / (|u_t,i| + 1)`` (Tassa's
     ``iLQG.m``: the mean over time) is below this and ``mu <= grad_mu_max``.  Control units, >= 0."""
 
-    grad_mu_max: float = 1e-5
+    grad_mu_max: float = 1e-2
     """The convergence tests apply only while ``mu <= grad_mu_max``, so that a step shrunk by heavy
     regularisation is not mistaken for convergence. >= 0."""
 
-    mu_init: float = 1e-9
+    mu_init: float = 1e-2
     """Initial regularisation, >= 0.  Units of ``Quu`` (cost / control^2) for ``regularization="control"``, of
     ``Vxx`` (cost / state^2) for ``"state"``."""
 
@@ -136,7 +136,7 @@ class ILQGConfig:
     the backward pass fails; ``mu = max(mu / mu_factor, mu_min)`` when the accepted step is
     ``alpha > mu_dec_alpha``; unchanged in between."""
 
-    mu_inc_alpha: float = 0.01
+    mu_inc_alpha: float = 0.3
     """Accepted steps ``alpha <= mu_inc_alpha`` raise ``mu`` (Crocoddyl's ``th_stepinc``), in [0, 1)."""
 
     mu_dec_alpha: float = 0.5
