@@ -41,7 +41,7 @@ def policy4(env4):
     The plain fine-grid solve from g(q0) stalls in a worse basin for left/right (cost 119.9 against 97.2 / 96.9
     from the coarse-to-fine solve, and 12-14 mm executed error against 2-3 mm): see bench/ilqg_speed.py.
     """
-    pol = ILQGPolicy(env4, multires=True)
+    pol = ILQGPolicy(env4)
     plans = {}
     for name in ("center", "left", "right"):
         obs, info = env4.reset(seed=0, options={"target": name})
@@ -82,7 +82,7 @@ def test_wam4_executed_on_plant_within_10mm(env4, policy4, name):
 def test_feedback_gains_are_what_makes_it_accurate(env4, policy4):
     """Open loop (ū only) drifts by centimetres on the plant; the gains L_k bring it back."""
     pol, plans = policy4
-    ol = ILQGPolicy(env4, multires=True, feedback=False)
+    ol = ILQGPolicy(env4, feedback=False)
     ol._store(next(k for k, v in pol._plans.items() if v is plans["center"]), plans["center"])
     closed = run_trials(env4, pol, n_trials=2, seed=3, options={"target": "center"}).aggregate()
     opened = run_trials(env4, ol, n_trials=2, seed=3, options={"target": "center"}).aggregate()
@@ -218,7 +218,7 @@ def test_sb3_evaluate_policy_drives_it(env4, policy4):
 @pytest.mark.parametrize("env_id,target", [("WamReach7-v0", "center"), ("WamReach7Pose-v0", "front"), ("WamReach7Pose-v0", "down")])
 def test_wam7_converges_and_orientation_within_table_iv(env_id, target):
     env = gym.make(env_id)
-    pol = ILQGPolicy(env)  # the 10 ms coarse model of the light wrist is unstable: plain 2 ms solve
+    pol = ILQGPolicy(env)  # the default: coarse 10 ms, then 2 ms
     tr = run_episode(env, pol, seed=0, options={"target": target, "perturbations": trial_perturbations(7)})
     print(f"{env_id} {target}: {pol.plan.stats}, executed error {tr.info['target_error'] * 1e3:.2f} mm")
     assert pol.plan.stats["converged"], pol.plan.stats

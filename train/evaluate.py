@@ -5,8 +5,8 @@
 Prints one JSON line per target: ``target_error_mm``, ``energy_abs`` (N m, the paper's Fig. 6 energy),
 ``total_cost`` (the paper's v*), for the agent and, with ``--baseline``, for the gravity-compensation-only
 controller u = g(q) (the arm stays at q0). The episode runs on the raw env with the model's frame_skip, one
-``policy.act`` per env step. ``--ilqg`` adds the paper's controller (ILQG at 500 Hz, solved as
-``wam-ofc reproduce`` solves that env: :data:`wam_ofc_gym.reproduce.TASKS`) on the same targets and each agent row gains ``cost_vs_ilqg``, the ratio of the
+``policy.act`` per env step. ``--ilqg`` adds the paper's controller (ILQG at 500 Hz, the default
+:class:`~wam_ofc_gym.policies.ilqg.ILQGPolicy`, as ``wam-ofc reproduce`` plans) on the same targets and each agent row gains ``cost_vs_ilqg``, the ratio of the
 agent's total cost to ILQG's (the goal of the RL comparison is <= 1.5).
 """
 
@@ -78,12 +78,9 @@ def main(argv=None):
         import gymnasium as gym
 
         from wam_ofc_gym.policies.ilqg import ILQGPolicy
-        from wam_ofc_gym.reproduce import TASKS
-
-        # the reproduction's solver setting for this env (multi-resolution on the 4-DoF arm only)
-        multires = next((t.multires for t in TASKS.values() if t.env_id == policy.spec.env_id), True)
+        # the reproduction's planner: the default ILQGPolicy at 500 Hz
         env1 = gym.make(policy.spec.env_id, frame_skip=1)
-        ref = evaluate(ILQGPolicy(env1, multires=multires), env1, label="ilqg")
+        ref = evaluate(ILQGPolicy(env1), env1, label="ilqg")
         for row, r in zip(rows, ref):
             row["cost_vs_ilqg"] = round(row["total_cost"] / r["total_cost"], 3)
         rows += ref

@@ -4,7 +4,7 @@ Sub-commands:
 
 * ``wam-ofc reproduce [--out results] [--quick] [--trials N] [--seed S] [--tasks wam4,wam7,wam7pose]``: the
   paper's tables, figures and claim checks (:func:`wam_ofc_gym.reproduce.reproduce`).
-* ``wam-ofc solve --env WamReach4-v0 --target center --out policy.npz [--multires]``: plan one reach with
+* ``wam-ofc solve --env WamReach4-v0 --target center --out policy.npz [--no-multires]``: plan one reach with
   ILQG and save the policy.
 * ``wam-ofc evaluate policy.npz [--env ...] [--trials 10] [--seed 0]``: run a saved ILQG policy (or an SB3
   agent ``.zip`` saved by ``train/``) for N seeded trials and print the metrics as JSON.
@@ -174,7 +174,8 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--env", default="WamReach4-v0")
     s.add_argument("--target", type=_target, default="center", help="a name or x,y,z (m)")
     s.add_argument("--out", required=True, help="policy file (.npz)")
-    s.add_argument("--multires", action="store_true", help="coarse-to-fine solve (section IV-C)")
+    s.add_argument("--multires", action=argparse.BooleanOptionalAction, default=None,
+                   help="coarse-to-fine solve (section IV-C); default: automatic (on whenever the plan grid allows it)")
     s.add_argument("--frame-skip", type=_positive_int, default=1)
     s.add_argument("--max-iter", type=_positive_int, default=500)
     s.add_argument("--seed", type=int, default=0)
@@ -196,7 +197,8 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("--controllers", default=",".join(["min_jerk_a", "min_jerk_b", "min_jerk_c", "min_jerk_d", "ilqg"]))
     c.add_argument("--trials", type=_positive_int, default=10)
     c.add_argument("--seed", type=int, default=0)
-    c.add_argument("--multires", action="store_true")
+    c.add_argument("--multires", action=argparse.BooleanOptionalAction, default=None,
+                   help="coarse-to-fine solve (default: automatic, as ILQGPolicy)")
     c.add_argument("--out", default=None, help="also write the JSON here")
     c.set_defaults(func=cmd_compare)
     return p

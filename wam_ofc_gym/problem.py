@@ -303,6 +303,14 @@ class InitLibrary:
 
 
 # ------------------------------------------------------------------ the default planner
+def coarse_ratio(coarse_dt: float, dt: float, N: int) -> int:
+    """Fine steps per coarse step when a coarse grid of ``coarse_dt`` s can serve a multi-resolution solve
+    of ``N`` steps of ``dt`` s (a whole multiple > 1 of ``dt`` that divides the task), else 0."""
+    ratio = coarse_dt / dt
+    r = int(round(ratio))
+    return r if (coarse_dt > 0 and abs(ratio - r) < 1e-9 and r > 1 and N % r == 0) else 0
+
+
 @dataclass(frozen=True)
 class ReachPlan:
     """Result of :func:`plan_reach`.
@@ -347,8 +355,7 @@ def plan_reach(
     if us_init is not None:
         sol = solve(problem, x0, us_init, config, callback=callback, verbose=verbose)
         return ReachPlan(sol, "warm", None, sol.iterations, 0, time.perf_counter() - t0)
-    ratio = coarse_dt / problem.dt
-    if abs(ratio - round(ratio)) < 1e-9 and round(ratio) > 1 and problem.N % int(round(ratio)) == 0:
+    if coarse_ratio(coarse_dt, problem.dt, problem.N):
         mr = solve_multires(problem, x0, coarse_dt=coarse_dt, config=config, callback=callback, verbose=verbose)
         return ReachPlan(mr.solution, "multires", mr.coarse, mr.fine_iterations, mr.coarse_iterations,
                          time.perf_counter() - t0)

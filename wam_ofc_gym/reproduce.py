@@ -15,11 +15,9 @@ the gains shaded), Fig. 6 (conditions (a)-(d) vs ILQG, center target), a complia
 of Fig. 7 (a soft obstacle on the reach path, unknown to every controller), and checks the paper's
 claims numerically.
 
-Solver choice: the 4-DoF plans use the multi-resolution solve of section IV-C (coarse 10 ms, then 2 ms):
-from g(q0) at 2 ms the solver stalls for left/right in a worse basin (cost 119.9 against 97), which the
-coarse solve avoids. The 7-DoF plans are solved at 2 ms from g(q0) directly (the paper's procedure): the
-10 ms coarse model of the light wrist is unstable (see :func:`~wam_ofc_gym.problem.solve_multires`).
-Iteration counts are reported beside the paper's.
+Solver: every plan is the default :class:`~wam_ofc_gym.policies.ilqg.ILQGPolicy`'s, the multi-resolution
+solve of section IV-C (coarse 10 ms, then 2 ms) with the solver's default options; iteration counts
+(coarse + fine) are reported beside the paper's.
 
 Outputs (``DIR``): ``results.json``, ``results.md``, ``fig4_limits.png``, ``fig5_trajectories.png``,
 ``fig6_comparison.png``, ``table2_wam4.png``, ``table3_wam7.png``, ``table4_wam7pose.png``,
@@ -79,20 +77,19 @@ class TaskSpec:
 
     Attributes:
         key: results key ("wam4", "wam7", "wam7pose"). env_id: the registered env. targets: target names.
-        table: the paper's table. multires: solve coarse-to-fine (section IV-C) or directly at 2 ms.
+        table: the paper's table.
     """
 
     key: str
     env_id: str
     targets: tuple
     table: str
-    multires: bool
 
 
 TASKS = {
-    "wam4": TaskSpec("wam4", "WamReach4-v0", ("center", "left", "right"), "II", True),
-    "wam7": TaskSpec("wam7", "WamReach7-v0", ("center", "left", "right"), "III", False),
-    "wam7pose": TaskSpec("wam7pose", "WamReach7Pose-v0", ("front", "down"), "IV", False),
+    "wam4": TaskSpec("wam4", "WamReach4-v0", ("center", "left", "right"), "II"),
+    "wam7": TaskSpec("wam7", "WamReach7-v0", ("center", "left", "right"), "III"),
+    "wam7pose": TaskSpec("wam7pose", "WamReach7Pose-v0", ("front", "down"), "IV"),
 }
 
 #: The Fig. 4 task: a low target to the right, whose energy-optimal reach folds the elbow past its stop.
@@ -256,7 +253,7 @@ def reproduce(
     for key, target in jobs:
         spec = TASKS[key]
         env = gym.make(spec.env_id)
-        pol = ILQGPolicy(env, multires=spec.multires)
+        pol = ILQGPolicy(env)
         obs, info = env.reset(seed=seed, options={"target": target})
         pol.reset(obs, info)
         pol.save(out / "policies" / f"{key}_{target}.npz")
@@ -295,7 +292,7 @@ def reproduce(
         env, pol = keep.pop("center4")
     else:
         env = gym.make("WamReach4-v0")
-        pol = ILQGPolicy(env, multires=True)
+        pol = ILQGPolicy(env)
     obs, info = env.reset(seed=seed, options={"target": "center"})
     pol.reset(obs, info)  # the cached plan when the wam4 job solved it
     plan = pol.plan

@@ -43,7 +43,7 @@ import numpy as np
 
 from ..fileio import atomic_open
 from ..ilqg import ILQGConfig, Solution, solve
-from ..problem import InitLibrary, ReachProblem, make_problem, solve_multires
+from ..problem import InitLibrary, ReachProblem, coarse_ratio, make_problem, solve_multires
 from ..tasks import Target
 from .base import ObsLayout, PolicyBase
 
@@ -113,7 +113,12 @@ class ILQGPolicy(PolicyBase):
             ``frame_skip`` define the planning problem.
         config: an :class:`~wam_ofc_gym.ilqg.ILQGConfig`, or ``None`` (defaults); individual solver options
             may also be given as keyword arguments (``max_iter=200``, ``tol=1e-5``, ...).
-        multires: solve coarse-then-fine (section IV-C, :func:`~wam_ofc_gym.problem.solve_multires`).
+        multires: solve coarse-then-fine (section IV-C, :func:`~wam_ofc_gym.problem.solve_multires`);
+            ``None`` (default): whenever ``coarse_dt`` is a multiple > 1 of the plan step that divides the
+            task (at ``frame_skip`` 1: 160 coarse steps of 10 ms, then 800 of 2 ms). With the solver's
+            defaults this finds the best plans measured on all 8 paper tasks (``bench/ilqg_speed.py``,
+            ``default_optimality``); a direct solve from g(q0) stalls in a worse basin on the 4-DoF
+            left/right targets (cost 120 against 97).
         coarse_dt: coarse step of the multi-resolution solve, s (default 0.01: 160 steps for 1.6 s).
         init: initial control sequence: ``"gravity"`` (the paper's g(q0) repeated) or ``"library"`` (warm
             start from the nearest task solved so far by this policy, section IV-C; g(q0) for the first).
@@ -136,7 +141,7 @@ class ILQGPolicy(PolicyBase):
         env,
         config: ILQGConfig | None = None,
         *,
-        multires: bool = False,
+        multires: bool | None = None,
         coarse_dt: float = 0.01,
         init: str = "gravity",
         plan_from: str = "nominal",
@@ -172,7 +177,6 @@ class ILQGPolicy(PolicyBase):
         self.env = env
         self.layout = ObsLayout.from_env(env)
         self.config = config
-        self.multires = bool(multires)
         self.coarse_dt = float(coarse_dt)
         self.init = init
         self.plan_from = plan_from
@@ -183,6 +187,11 @@ class ILQGPolicy(PolicyBase):
         self.horizon = int(u.horizon)
         self.N = self.horizon // self.frame_skip
         self.plan_dt = float(u.model.opt.timestep) * self.frame_skip
+        if multires is None:
+            multires = coarse_ratio(self.coarse_dt, self.plan_dt, self.N) > 0
+        elif not isinstance(multires, (bool, np.bool_)):
+            raise ValueError(f"multires must be True, False or None (automatic), got {multires!r}")
+        self.multires = bool(multires)
         if self.multires:
             ratio = self.coarse_dt / self.plan_dt
             if not (self.coarse_dt > 0 and abs(ratio - round(ratio)) < 1e-9 and round(ratio) >= 1
