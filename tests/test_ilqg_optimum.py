@@ -1,0 +1,69 @@
+"""The solver reaches the optimum with its defaults (issue: "a converged and fast ILQG").
+
+* Regression: a short (0.4 s) 4-DoF reach to "left", solved cold from g(q0). The solver of 6b0633a stopped
+  there at cost 830.8 after 49 iterations ("converged": an accepted step lowered the cost by < 1e-6
+  relative while its regularisation had collapsed to 0); the optimum is 416.6.
+* The default plan of ``ILQGPolicy(env)`` on the three 4-DoF paper targets is within 1 % of the best of a
+  cold solve, a multi-resolution solve, warm starts from the other paper targets and a long tight solve.
+"""
+
+from __future__ import annotations
+
+import math
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import wam_ofc_gym  # noqa: F401  (registers the envs)
+from wam_ofc_gym.ilqg import ILQGConfig, solve
+from wam_ofc_gym.policies.ilqg import ILQGPolicy
+from wam_ofc_gym.problem import make_problem, solve_multires
+
+TIGHT = ILQGConfig(tol=1e-10, grad_tol=1e-9, max_iter=1000)
+
+
+def _start(target: str, **env_kwargs):
+    env = gym.make("WamReach4-v0", **env_kwargs)
+    obs, info = env.reset(seed=0, options={"target": target})
+    return env, obs, info, env.unwrapped.state()
+
+
+def test_regression_short_left_reach_reaches_the_optimum():
+    env, _, _, x0 = _start("left", horizon=200)
+    p = make_problem(env, threads=1)
+    sol = solve(p, x0, p.gravity_guess(x0))
+    tight = solve(p, x0, sol.us, TIGHT)
+    assert sol.converged, sol.status
+    assert math.isfinite(sol.grad_norm) and math.isfinite(sol.expected_reduction)
+    assert sol.expected_reduction < ILQGConfig().tol * sol.cost or sol.grad_norm < ILQGConfig().grad_tol
+    assert sol.cost < 500.0  # the old stopping rule ended at 830.8
+    assert tight.cost <= sol.cost <= tight.cost * (1 + 1e-3)
+    env.close()
+
+
+@pytest.mark.slow
+def test_default_policy_plans_are_within_one_percent_of_the_best():
+    targets = ("center", "left", "right")
+    default, probs = {}, {}
+    for tg in targets:
+        env, obs, info, x0 = _start(tg)
+        pol = ILQGPolicy(env)
+        pol.reset(obs, info)
+        assert pol.plan.stats["converged"], pol.plan.stats
+        default[tg] = pol.plan
+        probs[tg] = (make_problem(env, threads=1), x0)
+    for tg in targets:
+        p, x0 = probs[tg]
+        cands = {"cold": solve(p, x0, p.gravity_guess(x0)), "multires": solve_multires(p, x0).solution}
+        for other in targets:
+            if other != tg:
+                cands[f"warm_from_{other}"] = solve(p, x0, default[other].us)
+        best_name = min(cands, key=lambda k: cands[k].cost)
+        cands["long_tight"] = solve(p, x0, cands[best_name].us, TIGHT)
+        best = min(s.cost for s in cands.values())
+        costs = {k: round(s.cost, 3) for k, s in cands.items()}
+        assert default[tg].cost <= best * 1.01, (tg, default[tg].cost, costs)
+        # the plan's cost is the cost of its own rollout on the internal model
+        xs = p.rollout(x0, default[tg].us)
+        np.testing.assert_allclose(xs, default[tg].xs, atol=1e-9)
