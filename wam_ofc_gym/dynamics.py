@@ -37,22 +37,127 @@ are independent, so :meth:`MujocoDynamics.linearize` splits them into ``threads`
 on two idle cores, no gain when the other core is busy. The result is bitwise the same for any split.
 Rollouts use MuJoCo's own ``ctrlrange`` clamping instead of a per-step ``np.clip`` when the clip bounds are
 the actuator bounds (identical arithmetic).
+
+Native kernels: when the optional C library is loaded (:data:`wam_ofc_gym.native.LIB`) and the module switch
+:data:`NATIVE` is true, :meth:`MujocoDynamics.step`, :meth:`~MujocoDynamics.rollout`,
+:meth:`~MujocoDynamics.rollout_closed_loop` and the per-thread ranges of :meth:`~MujocoDynamics.linearize`
+run their per-step loops in C (``wam_ofc_gym/csrc/sim.c``), calling ``mj_step`` / ``mjd_transitionFD``
+through function pointers on the same ``MjModel`` / ``MjData`` and writing the same arrays
+(``qpos``, ``qvel``, ``ctrl``, ``qfrc_applied``, ``dof_damping``, through the bindings' numpy views, which
+alias MuJoCo's memory). They repeat the Python path's operations one for one (both take ``atan`` from the C
+library, see :func:`_atan`), so they leave the same ``MjData`` state and the same numbers, up to the
+summation order of the small matrix products (numpy's BLAS): ~1e-16 relative in rollouts, ~1e-14 in A, B.
+(ILQG's line search branches on such bits: a solve may take a different number of iterations on each path.)
+The Python path stays as the reference (``NATIVE = False`` or ``WAM_OFC_NATIVE=0`` selects it);
+``tests/test_native_sim.py`` compares the two. On the 7-DoF reach (N = 800, one thread) the C closed-loop
+rollout costs ~1.1x raw ``mj_step`` x N in a Python loop (the Python path ~5x) and :meth:`~MujocoDynamics.linearize`
+~1.1x bare ``mjd_transitionFD`` x N (the Python path ~1.7x); ``bench/dynamics_speed.py`` measures it.
 """
 
 from __future__ import annotations
 
 import copy
+import ctypes
+import math
 import os
 import threading
 
 import mujoco
 import numpy as np
 
+from . import native
 from .model import load_model
 
 TWO_OVER_PI = 2.0 / np.pi
 FD_CENTERED_FROM_DT = 0.005
 """MuJoCo step (s) from which ``fd_centered=None`` uses centred differences (forward ones below)."""
+
+NATIVE = True
+"""Switch of the C kernels (``wam_ofc_gym/csrc/sim.c``): when true and the native library is loaded, the
+per-step loops run in C; when false (or without the library) the pure-Python reference path runs. Read at
+every call, so tests can monkeypatch it (``monkeypatch.setattr(dynamics, "NATIVE", False)``)."""
+
+# friction modes of the C kernels (enum in sim.c)
+_FRICTION_NONE, _FRICTION_EXPLICIT, _FRICTION_IMPLICIT = 0, 1, 2
+
+
+class _NativeSim(ctypes.Structure):
+    """ctypes mirror of ``wam_sim`` in ``csrc/sim.c`` (same fields, same order): one (mjModel, mjData)
+    pair, the MuJoCo function pointers and the model's friction parameters."""
+
+    _fields_ = [
+        ("m", ctypes.c_void_p),  # mjModel*
+        ("d", ctypes.c_void_p),  # mjData*
+        ("mj_step", ctypes.c_void_p),
+        ("mjd_transitionFD", ctypes.c_void_p),
+        ("mj_setState", ctypes.c_void_p),
+        ("qpos", ctypes.c_void_p),  # (nq,) rad
+        ("qvel", ctypes.c_void_p),  # (nv,) rad/s
+        ("ctrl", ctypes.c_void_p),  # (nu,) N m
+        ("qfrc_applied", ctypes.c_void_p),  # (nv,) N m
+        ("dof_damping", ctypes.c_void_p),  # (nv,) N m s/rad, of the model
+        ("viscous", ctypes.c_void_p),  # (nv,) B, N m s/rad
+        ("c", ctypes.c_void_p),  # (nv,) b_c (2/pi), N m
+        ("steepness", ctypes.c_double),  # s, s/rad
+        ("nq", ctypes.c_int),
+        ("nv", ctypes.c_int),
+        ("nu", ctypes.c_int),
+        ("substeps", ctypes.c_int),
+        ("friction_mode", ctypes.c_int),
+        ("time_sig", ctypes.c_int),  # mjSTATE_TIME
+    ]
+
+
+def _load_kernels():
+    """(library, mj_setState address) when the native library has the kernels of sim.c, else (None, None)."""
+    lib = native.LIB
+    if lib is None or native.MJ.lib is None:
+        return None, None
+    try:
+        fns = (lib.wam_sim_struct_size, lib.wam_sim_rollout, lib.wam_sim_rollout_closed_loop,
+               lib.wam_sim_linearize_range)
+        set_state = ctypes.cast(native.MJ.lib.mj_setState, ctypes.c_void_p)
+    except AttributeError:  # a library built without sim.c, or a libmujoco without mj_setState
+        return None, None
+    fns[0].restype = ctypes.c_int
+    fns[0].argtypes = []
+    if fns[0]() != ctypes.sizeof(_NativeSim):
+        return None, None
+    vp, i32 = ctypes.c_void_p, ctypes.c_int
+    sim = ctypes.POINTER(_NativeSim)
+    for f, args in (
+        (fns[1], [sim, i32, vp, vp]),
+        (fns[2], [sim, i32, vp, vp, vp, vp, vp, i32, vp, vp]),
+        (fns[3], [sim, ctypes.c_double, i32, i32, i32, vp, vp, vp, vp, vp, vp, vp]),
+    ):
+        f.restype = i32
+        f.argtypes = args
+    return lib, set_state
+
+
+_KERNELS, _MJ_SET_STATE = _load_kernels()
+
+
+def _atan(a: np.ndarray) -> np.ndarray:
+    """arctan of a (n,) array with the C library's ``atan`` (``math.atan``), the one the C kernels call, rad.
+
+    The model's step uses this instead of ``np.arctan``, whose SIMD version (numpy on AVX-512 machines)
+    differs from libm's in the last bit for about 1 input in 2500. Such a bit is harmless by itself, but
+    the finite differences of :meth:`MujocoDynamics.linearize` amplify it (a substep state one ulp off
+    changes A, B by ~1e-10 relative); with one atan both paths give the same numbers on every machine.
+    """
+    return np.fromiter(map(math.atan, a), dtype=float, count=len(a))
+
+
+def _use_native() -> bool:
+    """True when the C kernels are loaded and :data:`NATIVE` is set."""
+    return NATIVE and _KERNELS is not None
+
+
+def _call(fn, *args) -> None:
+    """Call a kernel of sim.c; its only failure (-1) is a size it does not support, never the WAM's."""
+    if fn(*args) != 0:  # pragma: no cover - guarded by the constructor's nv in (4, 7)
+        raise RuntimeError(f"native kernel {fn.__name__} rejected the model's sizes")
 
 
 class MujocoDynamics:
@@ -191,6 +296,45 @@ class MujocoDynamics:
         self.u_max = m.actuator_ctrlrange[:, 1].copy()
         self._Aj = np.zeros((self.nx, self.nx))
         self._Bj = np.zeros((self.nx, self.nu))
+        self._native_main = None  # (key, referenced objects, _NativeSim) of self.model / self.data, on first use
+
+    def __getstate__(self) -> dict:
+        """Pickling / ``copy.deepcopy``: everything but the C kernels' cached view (raw addresses, rebuilt on
+        first use)."""
+        state = self.__dict__.copy()
+        state["_native_main"] = None
+        return state
+
+    # ------------------------------------------------------------------ native kernels
+    def _native_sim(self, m: mujoco.MjModel, d: mujoco.MjData) -> _NativeSim:
+        """The C kernels' view of one (model, data) pair: addresses of the arrays they read and write (the
+        numpy views of the bindings alias MuJoCo's memory, so these are the structs' own arrays), the
+        MuJoCo function pointers and this model's friction parameters (``self.viscous``, ``self._c``, read in
+        place)."""
+        if self.implicit_friction:
+            mode = _FRICTION_IMPLICIT
+        elif self._has_coulomb:
+            mode = _FRICTION_EXPLICIT
+        else:
+            mode = _FRICTION_NONE
+        return _NativeSim(
+            m=m._address, d=d._address, mj_step=native.MJ.mj_step, mjd_transitionFD=native.MJ.mjd_transitionFD,
+            mj_setState=_MJ_SET_STATE, qpos=native.ptr(d.qpos), qvel=native.ptr(d.qvel), ctrl=native.ptr(d.ctrl),
+            qfrc_applied=native.ptr(d.qfrc_applied), dof_damping=native.ptr(m.dof_damping),
+            viscous=native.ptr(self.viscous), c=native.ptr(self._c), steepness=self.steepness, nq=self.nq,
+            nv=self.nv, nu=self.nu, substeps=self.substeps, friction_mode=mode,
+            time_sig=int(mujoco.mjtState.mjSTATE_TIME),
+        )
+
+    def _main_sim(self) -> _NativeSim:
+        """:meth:`_native_sim` of ``self.model`` / ``self.data``, cached; rebuilt when one of the objects it
+        points into or one of its parameters was replaced (the cache holds the objects, so ids stay unique)."""
+        objs = (self.model, self.data, self.viscous, self._c)
+        key = tuple(map(id, objs)) + (self.steepness, self.substeps, self.implicit_friction, self._has_coulomb)
+        c = self._native_main
+        if c is None or c[0] != key:
+            c = self._native_main = (key, objs, self._native_sim(self.model, self.data))
+        return c[2]
 
     def with_timestep(self, dt: float, substeps: int = 1) -> "MujocoDynamics":
         """The same internal model (same source model and options) with another step ``dt`` (s) and
@@ -237,7 +381,7 @@ class MujocoDynamics:
         elif self._has_coulomb:
             c, s = self._c, self.steepness
             for _ in range(self.substeps):
-                d.qfrc_applied[:] = -c * np.arctan(s * d.qvel)
+                d.qfrc_applied[:] = -c * _atan(s * d.qvel)
                 mujoco.mj_step(m, d)
         else:
             for _ in range(self.substeps):
@@ -259,7 +403,7 @@ class MujocoDynamics:
         sq = self.steepness * qd
         cs = self._c * self.steepness / (1.0 + sq * sq)
         m.dof_damping[:] = self.viscous + cs
-        d.qfrc_applied[:] = -self._c * np.arctan(sq) + cs * qd
+        d.qfrc_applied[:] = -self._c * _atan(sq) + cs * qd
         return qd, sq, cs
 
     def _check_x(self, x, name="x") -> np.ndarray:
@@ -284,6 +428,11 @@ class MujocoDynamics:
         if u.shape != (self.nu,):
             raise ValueError(f"u must have shape ({self.nu},) (N m), got {u.shape}")
         self._set_state(x)
+        if _use_native():
+            xs = np.empty((2, self.nx))
+            u = np.ascontiguousarray(u)  # bound to a name: alive during the call
+            _call(_KERNELS.wam_sim_rollout, ctypes.byref(self._main_sim()), 1, native.ptr(u), native.ptr(xs))
+            return np.full(self.nx, np.nan) if self._diverged() else xs[1].copy()
         self._advance(u)
         if self._diverged():
             return np.full(self.nx, np.nan)
@@ -297,6 +446,12 @@ class MujocoDynamics:
         xs = np.empty((len(us) + 1, self.nx))
         xs[0] = x0
         self._set_state(x0)
+        if _use_native():
+            us = np.ascontiguousarray(us)  # bound to a name: alive during the call
+            _call(_KERNELS.wam_sim_rollout, ctypes.byref(self._main_sim()), len(us), native.ptr(us), native.ptr(xs))
+            if self._diverged():
+                xs[1:] = np.nan
+            return xs
         for t in range(len(us)):
             self._advance(us[t])
             xs[t + 1, :nq] = d.qpos
@@ -340,7 +495,14 @@ class MujocoDynamics:
         xs = np.empty((N + 1, self.nx))
         us = np.empty((N, self.nu))
         xs[0] = x0
+        native_args = self._closed_loop_args(N, xs_ref, ff, K, lo, hi) if _use_native() else None
         self._set_state(x0)
+        if native_args is not None:  # (the arrays stay alive in native_args during the call)
+            _call(_KERNELS.wam_sim_rollout_closed_loop, ctypes.byref(self._main_sim()), N,
+                  *[native.ptr(a) for a in native_args], int(clip_each), native.ptr(xs), native.ptr(us))
+            if self._diverged():
+                xs[1:] = np.nan
+            return xs, us
         x = xs[0]
         dx = np.empty(self.nx)
         matmul, subtract, clip, advance = np.matmul, np.subtract, np.clip, self._advance
@@ -360,6 +522,21 @@ class MujocoDynamics:
         if self._diverged():  # an unstable rollout: report it as non-finite, never as a reset state
             xs[1:] = np.nan
         return xs, us
+
+    def _closed_loop_args(self, N, xs_ref, ff, K, lo, hi):
+        """C-contiguous float64 arrays (xs_ref, ff, K, lo, hi) for the C closed loop, or ``None`` when the
+        arguments are not of the standard shapes ((>= N, nx), (N, nu), (N, nu, nx), (nu,) after
+        broadcasting the bounds): the Python path then handles them (and raises its own errors)."""
+        nx, nu = self.nx, self.nu
+        if (K.shape != (N, nu, nx) or ff.shape != (N, nu) or xs_ref.ndim != 2 or xs_ref.shape[0] < N
+                or xs_ref.shape[1] != nx):
+            return None
+        try:
+            lo = np.ascontiguousarray(np.broadcast_to(lo, (nu,)), dtype=float)
+            hi = np.ascontiguousarray(np.broadcast_to(hi, (nu,)), dtype=float)
+        except ValueError:
+            return None
+        return [np.ascontiguousarray(a, dtype=float) for a in (xs_ref, ff, K)] + [lo, hi]
 
     # ------------------------------------------------------------------ eq. 4: linearisation
     def linearize(self, xs: np.ndarray, us: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -386,13 +563,18 @@ class MujocoDynamics:
         # its range has no effect (MuJoCo clamps it), so its column of B is zeroed.
         uc = np.clip(us, self.u_min, self.u_max)
         inside = ((us >= self.u_min) & (us <= self.u_max)).astype(float)
+        use_native = _use_native()
+        if use_native:
+            xs = np.ascontiguousarray(xs)  # the C kernel reads rows of stride nx
         n_threads = max(1, min(self.threads, N // 32))  # short horizons are not worth a thread
         while len(self._workers) < n_threads:
             # each worker owns a model copy: the implicit friction sets dof_damping per step
             wm = copy.deepcopy(self.model)
             self._workers.append((wm, mujoco.MjData(wm), np.zeros((self.nx, self.nx)), np.zeros((self.nx, self.nu))))
+        # the C kernels' view of each worker (built per call: it points into the current self.viscous, ...)
+        sims = [self._native_sim(w[0], w[1]) if use_native else None for w in self._workers[:n_threads]]
         if n_threads == 1:
-            self._linearize_range(self._workers[0], xs, uc, inside, A, B, 0, N)
+            self._linearize_range(self._workers[0], xs, uc, inside, A, B, 0, N, sims[0])
             return A, B
         # contiguous chunks, one MjData per thread (MuJoCo releases the GIL in mjd_transitionFD / mj_step);
         # every step restarts from xs[t], so the result does not depend on the split
@@ -401,7 +583,7 @@ class MujocoDynamics:
 
         def run(i):
             try:
-                self._linearize_range(self._workers[i], xs, uc, inside, A, B, bounds[i], bounds[i + 1])
+                self._linearize_range(self._workers[i], xs, uc, inside, A, B, bounds[i], bounds[i + 1], sims[i])
             except BaseException as e:  # pragma: no cover - re-raised below
                 errors.append(e)
 
@@ -415,10 +597,17 @@ class MujocoDynamics:
             raise errors[0]
         return A, B
 
-    def _linearize_range(self, worker, xs, uc, inside, A, B, t0: int, t1: int) -> None:
-        """Fill A[t0:t1], B[t0:t1] of :meth:`linearize` with one worker's (MjData, Aj, Bj)."""
+    def _linearize_range(self, worker, xs, uc, inside, A, B, t0: int, t1: int, sim=None) -> None:
+        """Fill A[t0:t1], B[t0:t1] of :meth:`linearize` with one worker's (MjModel, MjData, Aj, Bj): in C
+        when ``sim`` (its :meth:`_native_sim`) is given, then xs, uc, inside, A, B must be C-contiguous
+        float64; else in Python (the reference)."""
         nq, nv, eps, centered = self.nq, self.nv, self.fd_eps, self.fd_centered
         m, d, Aj, Bj = worker
+        if sim is not None:
+            _call(_KERNELS.wam_sim_linearize_range, ctypes.byref(sim), eps, int(centered), int(t0), int(t1),
+                  native.ptr(xs), native.ptr(uc), native.ptr(inside), native.ptr(A), native.ptr(B),
+                  native.ptr(Aj), native.ptr(Bj))
+            return
         c, s = self._c, self.steepness
         coul = self._has_coulomb
         implicit = self.implicit_friction
@@ -435,7 +624,7 @@ class MujocoDynamics:
                 elif coul:
                     qd = d.qvel.copy()
                     sq = s * qd
-                    d.qfrc_applied[:] = -c * np.arctan(sq)
+                    d.qfrc_applied[:] = -c * _atan(sq)
                 mujoco.mjd_transitionFD(m, d, eps, centered, Aj, Bj, None, None)
                 if implicit:
                     # the FD holds dof_damping = B + c_s(q_dot_k) and qfrc_applied fixed; their dependence on
