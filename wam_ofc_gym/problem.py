@@ -21,7 +21,7 @@ import numpy as np
 from .cost import ReachCost
 from .dynamics import MujocoDynamics
 from .ilqg import ILQGConfig, Solution, solve
-from .model import gravity_compensation
+from .model import full_mass_matrix, gravity_compensation
 from .tasks import Target
 
 
@@ -303,12 +303,46 @@ class InitLibrary:
 
 
 # ------------------------------------------------------------------ the default planner
+#: Largest ``coarse_dt * rate`` for which :func:`use_multires` picks the coarse grid, where ``rate`` (1/s) is
+#: the fastest dissipative rate of the internal model at the start posture (:func:`dissipation_rate`).
+#: Measured at the paper's start posture: 2.2 for the 4-DoF arm at 10 ms (the coarse plan is a good start:
+#: 4-DoF plans in 0.5-0.8 s, within 0.1 % of the best found), 22.6 for the 7-DoF arm, whose wrist
+#: (M_77 ~ 4e-4 kg m^2) the 10 ms Euler step does not resolve: tracking its coarse plan on the 2 ms model
+#: starts the refinement at costs of 1e5 and the multi-resolution solve took 1.2-7.7 s against 1.2-4.5 s
+#: for a direct 2 ms solve from g(q0) (both within 0.3 % of the best found).
+COARSE_RATE_LIMIT = 4.0
+
+
 def coarse_ratio(coarse_dt: float, dt: float, N: int) -> int:
     """Fine steps per coarse step when a coarse grid of ``coarse_dt`` s can serve a multi-resolution solve
     of ``N`` steps of ``dt`` s (a whole multiple > 1 of ``dt`` that divides the task), else 0."""
     ratio = coarse_dt / dt
     r = int(round(ratio))
     return r if (coarse_dt > 0 and abs(ratio - r) < 1e-9 and r > 1 and N % r == 0) else 0
+
+
+def dissipation_rate(dynamics: MujocoDynamics, q: np.ndarray) -> float:
+    """Fastest rate (1/s) of the joints' friction and damping at posture ``q`` (nq,) rad: the largest
+    ``|eig(M(q)^-1 diag(B + c_s))|`` with ``c_s = b_c (2/pi) s`` the arctan friction's slope at rest (eq. 10).
+    An Euler step of ``dt`` resolves those dynamics only where ``dt * rate`` is small."""
+    m = dynamics.model
+    d = mujoco.MjData(m)
+    d.qpos[:] = np.asarray(q, dtype=float)
+    mujoco.mj_forward(m, d)
+    M = full_mass_matrix(m, d)
+    D = dynamics.viscous + dynamics.coulomb * (2.0 / np.pi) * dynamics.steepness
+    return float(np.max(np.abs(np.linalg.eigvals(np.linalg.solve(M, np.diag(D))))))
+
+
+def use_multires(problem: ReachProblem, x0: np.ndarray, coarse_dt: float = 0.01) -> bool:
+    """The default choice of :func:`plan_reach` and :class:`~wam_ofc_gym.policies.ilqg.ILQGPolicy`: plan
+    coarse-to-fine (section IV-C) when the coarse grid fits the task (:func:`coarse_ratio`) and resolves the
+    arm's fastest friction dynamics (``coarse_dt * dissipation_rate <= COARSE_RATE_LIMIT``); else solve
+    directly on the fine grid from g(q0)."""
+    if not coarse_ratio(coarse_dt, problem.dt, problem.N):
+        return False
+    q0 = np.asarray(x0, dtype=float)[: problem.dynamics.nq]
+    return coarse_dt * dissipation_rate(problem.dynamics, q0) <= COARSE_RATE_LIMIT
 
 
 @dataclass(frozen=True)
@@ -337,6 +371,7 @@ def plan_reach(
     us_init: np.ndarray | None = None,
     config: ILQGConfig = ILQGConfig(),
     *,
+    multires: bool | None = None,
     coarse_dt: float = 0.01,
     callback=None,
     verbose: bool = False,
@@ -346,8 +381,10 @@ def plan_reach(
 
     Args:
         problem: the fine-grid problem. x0: (nx,) start state (rad, rad/s).
-        us_init: (N, nu) warm start on the fine grid, N m (``None``: no warm start).
-        config: solver options. coarse_dt: coarse step of the multi-resolution solve, s.
+        us_init: (N, nu) warm start on the fine grid, N m (``None``: from g(q0), coarse-to-fine or not).
+        config: solver options.
+        multires: coarse-to-fine (``True``), direct (``False``) or ``None``: :func:`use_multires`.
+        coarse_dt: coarse step of the multi-resolution solve, s.
         callback: called after every fine-grid iteration with its :class:`~wam_ofc_gym.ilqg.IterLog`.
     """
     t0 = time.perf_counter()
@@ -355,7 +392,7 @@ def plan_reach(
     if us_init is not None:
         sol = solve(problem, x0, us_init, config, callback=callback, verbose=verbose)
         return ReachPlan(sol, "warm", None, sol.iterations, 0, time.perf_counter() - t0)
-    if coarse_ratio(coarse_dt, problem.dt, problem.N):
+    if use_multires(problem, x0, coarse_dt) if multires is None else multires:
         mr = solve_multires(problem, x0, coarse_dt=coarse_dt, config=config, callback=callback, verbose=verbose)
         return ReachPlan(mr.solution, "multires", mr.coarse, mr.fine_iterations, mr.coarse_iterations,
                          time.perf_counter() - t0)

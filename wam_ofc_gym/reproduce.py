@@ -15,9 +15,11 @@ the gains shaded), Fig. 6 (conditions (a)-(d) vs ILQG, center target), a complia
 of Fig. 7 (a soft obstacle on the reach path, unknown to every controller), and checks the paper's
 claims numerically.
 
-Solver: every plan is the default :class:`~wam_ofc_gym.policies.ilqg.ILQGPolicy`'s, the multi-resolution
-solve of section IV-C (coarse 10 ms, then 2 ms) with the solver's default options; iteration counts
-(coarse + fine) are reported beside the paper's.
+Solver: every plan is the default :class:`~wam_ofc_gym.policies.ilqg.ILQGPolicy`'s with the solver's
+default options: the multi-resolution solve of section IV-C (coarse 10 ms, then 2 ms) on the 4-DoF arm, a
+direct 2 ms solve from g(q0) on the 7-DoF arm, whose light wrist the 10 ms step does not resolve
+(:func:`~wam_ofc_gym.problem.use_multires`); iteration counts (coarse + fine) are reported beside the
+paper's.
 
 Outputs (``DIR``): ``results.json``, ``results.md``, ``fig4_limits.png``, ``fig5_trajectories.png``,
 ``fig6_comparison.png``, ``table2_wam4.png``, ``table3_wam7.png``, ``table4_wam7pose.png``,

@@ -101,10 +101,33 @@ class _Run:
         self.clamped = self.bw.clamped.copy()
 
     def converged(self) -> Status | None:
-        """The convergence tests on the last backward pass (only at low regularisation)."""
+        """The convergence tests on the last backward pass, valid only at low regularisation.
+
+        When the tests pass at a ``mu`` above ``grad_mu_max`` (a regularised step is shorter, so its
+        expected reduction and gradient are smaller), the backward pass is re-run at ``grad_mu_max`` and
+        the tests are applied to that one; if they fail there, the gains at ``mu`` are restored.
+        """
         cfg = self.cfg
-        if self.mu > cfg.grad_mu_max:
+        small = self.grad_norm < cfg.grad_tol or self.expected < cfg.tol * abs(self.cost)
+        if not small:
             return None
+        if self.mu > cfg.grad_mu_max:
+            mu = self.mu
+            self.mu = cfg.grad_mu_max
+            ok = self.backward()  # raises mu if Quu is not positive definite there
+            if ok and self.mu <= cfg.grad_mu_max:
+                status = self._tests()
+                if status is not None:
+                    self.take_gains()
+                    return status
+            self.mu = mu
+            if not self.backward():  # pragma: no cover - it succeeded at this mu just before
+                return None
+            return None
+        return self._tests()
+
+    def _tests(self) -> Status | None:
+        cfg = self.cfg
         if self.grad_norm < cfg.grad_tol:
             return Status.CONVERGED_GRADIENT
         if self.expected < cfg.tol * abs(self.cost):

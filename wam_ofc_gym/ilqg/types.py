@@ -116,8 +116,9 @@ class ILQGConfig:
     ``iLQG.m``: the mean over time) is below this and ``mu <= grad_mu_max``.  Control units, >= 0."""
 
     grad_mu_max: float = 1e-2
-    """The convergence tests apply only while ``mu <= grad_mu_max``, so that a step shrunk by heavy
-    regularisation is not mistaken for convergence. >= 0."""
+    """The convergence tests are made at ``mu <= grad_mu_max``: a step shrunk by heavier regularisation has a
+    smaller expected reduction and gradient, so when they pass at a larger ``mu`` the backward pass is
+    re-run at ``grad_mu_max`` and the tests are repeated on it. >= 0."""
 
     mu_init: float = 1e-2
     """Initial regularisation, >= 0.  Units of ``Quu`` (cost / control^2) for ``regularization="control"``, of

@@ -43,7 +43,7 @@ import numpy as np
 
 from ..fileio import atomic_open
 from ..ilqg import ILQGConfig, Solution, solve
-from ..problem import InitLibrary, ReachProblem, coarse_ratio, make_problem, solve_multires
+from ..problem import InitLibrary, ReachProblem, make_problem, solve_multires, use_multires
 from ..tasks import Target
 from .base import ObsLayout, PolicyBase
 
@@ -114,11 +114,11 @@ class ILQGPolicy(PolicyBase):
         config: an :class:`~wam_ofc_gym.ilqg.ILQGConfig`, or ``None`` (defaults); individual solver options
             may also be given as keyword arguments (``max_iter=200``, ``tol=1e-5``, ...).
         multires: solve coarse-then-fine (section IV-C, :func:`~wam_ofc_gym.problem.solve_multires`);
-            ``None`` (default): whenever ``coarse_dt`` is a multiple > 1 of the plan step that divides the
-            task (at ``frame_skip`` 1: 160 coarse steps of 10 ms, then 800 of 2 ms). With the solver's
-            defaults this finds the best plans measured on all 8 paper tasks (``bench/ilqg_speed.py``,
-            ``default_optimality``); a direct solve from g(q0) stalls in a worse basin on the 4-DoF
-            left/right targets (cost 120 against 97).
+            ``None`` (default): per task, :func:`~wam_ofc_gym.problem.use_multires`: coarse-to-fine when the
+            10 ms grid fits the plan grid and resolves the arm's fastest friction dynamics (the 4-DoF arm),
+            else a direct solve from g(q0) (the 7-DoF arm, whose light wrist the 10 ms step does not
+            resolve). ``bench/ilqg_speed.py`` (``default_optimality``) checks the result against cold,
+            multi-resolution, warm-started and long tight solves on all 8 paper tasks.
         coarse_dt: coarse step of the multi-resolution solve, s (default 0.01: 160 steps for 1.6 s).
         init: initial control sequence: ``"gravity"`` (the paper's g(q0) repeated) or ``"library"`` (warm
             start from the nearest task solved so far by this policy, section IV-C; g(q0) for the first).
@@ -187,11 +187,9 @@ class ILQGPolicy(PolicyBase):
         self.horizon = int(u.horizon)
         self.N = self.horizon // self.frame_skip
         self.plan_dt = float(u.model.opt.timestep) * self.frame_skip
-        if multires is None:
-            multires = coarse_ratio(self.coarse_dt, self.plan_dt, self.N) > 0
-        elif not isinstance(multires, (bool, np.bool_)):
+        if multires is not None and not isinstance(multires, (bool, np.bool_)):
             raise ValueError(f"multires must be True, False or None (automatic), got {multires!r}")
-        self.multires = bool(multires)
+        self.multires = None if multires is None else bool(multires)
         if self.multires:
             ratio = self.coarse_dt / self.plan_dt
             if not (self.coarse_dt > 0 and abs(ratio - round(ratio)) < 1e-9 and round(ratio) >= 1
@@ -238,13 +236,14 @@ class ILQGPolicy(PolicyBase):
             self._plans.move_to_end(key)
             return self._plans[key]
         problem = self.problem_for(target)
+        multires = use_multires(problem, x0, self.coarse_dt) if self.multires is None else self.multires
         us0 = None
         if self.init == "library":
-            n = self.N if not self.multires else int(round(self.N * self.plan_dt / self.coarse_dt))
-            dt = self.plan_dt if not self.multires else self.coarse_dt
+            n = self.N if not multires else int(round(self.N * self.plan_dt / self.coarse_dt))
+            dt = self.plan_dt if not multires else self.coarse_dt
             us0, _ = self._library.nearest(target, x0, n, dt)
         t0 = time.perf_counter()
-        if self.multires:
+        if multires:
             res = solve_multires(problem, x0, us0, coarse_dt=self.coarse_dt, config=self.config, verbose=self.verbose)
             sol = res.solution
             stats = {"coarse_iterations": res.coarse_iterations, "coarse_time": res.coarse_time}
@@ -258,7 +257,7 @@ class ILQGPolicy(PolicyBase):
                 self._library.add(target, x0, sol.us, self.plan_dt)
         stats.update(
             iterations=int(sol.iterations), status=sol.status.name, converged=bool(sol.converged),
-            solve_time=time.perf_counter() - t0, warm_start=us0 is not None,
+            solve_time=time.perf_counter() - t0, warm_start=us0 is not None, multires=bool(multires),
         )
         plan = Plan(xs=sol.xs, us=sol.us, K=sol.K, x0=x0, target=target, dt=self.plan_dt, cost=float(sol.cost),
                     stats=stats, solution=sol)
