@@ -37,7 +37,7 @@ def trajectories():
         if key not in cache:
             env = gym.make(f"WamReach{dof}-v0")
             env.reset(seed=0, options={"target": "left"})
-            p = make_problem(env, threads=1, friction=friction, **kwargs)
+            p = make_problem(env, threads=1, friction=friction, derivatives="fd", **kwargs)
             x0 = env.unwrapped.state()
             rng = np.random.default_rng(dof)
             us = p.gravity_guess(x0) + 0.05 * p.u_max * rng.normal(size=(p.N, p.dynamics.nu))
@@ -56,7 +56,7 @@ def dynamics_at(dyn, timing, fd_centered=None):
     dt, substeps = TIMINGS[timing]
     return MujocoDynamics(dyn.source_model, dt=dt, substeps=substeps, coulomb_steepness=dyn.steepness,
                           mass_scale=dyn.mass_scale, friction=dyn.friction, implicit_friction=dyn.implicit_friction,
-                          threads=1, fd_centered=fd_centered)
+                          threads=1, fd_centered=fd_centered, derivatives="fd")
 
 
 def fd_tol(dyn):
@@ -172,7 +172,7 @@ def test_other_model_options(trajectories, options):
     assert rel_err(A, A0) < fd_tol(dyn)
     assert rel_err(B, B0) < fd_tol(dyn)
     # the option matters: the default model's linearisation is far off
-    plain = MujocoDynamics(dyn.source_model, threads=1)
+    plain = MujocoDynamics(dyn.source_model, threads=1, derivatives="fd")
     A2, B2 = PinocchioLinearizer(plain).linearize(xs, us)
     assert max(rel_err(A2, A0), rel_err(B2, B0)) > 1e3 * TOL
 
@@ -189,4 +189,4 @@ def test_contract_and_errors(trajectories):
     with pytest.raises(ValueError):
         lin.linearize(xs, us[:, :2])
     with pytest.raises(ValueError, match="joint limits"):
-        PinocchioLinearizer(MujocoDynamics(dyn.source_model, joint_limits=True))
+        PinocchioLinearizer(MujocoDynamics(dyn.source_model, joint_limits=True, derivatives="fd"))

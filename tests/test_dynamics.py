@@ -36,7 +36,7 @@ def random_state(rng, dyn, plant, speed):
 @pytest.mark.parametrize("substeps", [1, 3])
 def test_linearize_matches_finite_differences_of_step(dof, substeps):
     plant = load_model(dof)
-    dyn = MujocoDynamics(plant, substeps=substeps)
+    dyn = MujocoDynamics(plant, substeps=substeps, derivatives="fd")
     rng = np.random.default_rng(10 * dof + substeps)
     # speeds 0 (exactly where arctan is steepest), 0.01 rad/s (~ 1/s: the curved part), 1 rad/s
     for speed in (0.0, 0.01, 0.03, 1.0):
@@ -52,7 +52,7 @@ def test_linearize_matches_finite_differences_of_step(dof, substeps):
 def test_friction_correction_is_what_makes_A_right():
     """Dropping the analytic arctan term (MuJoCo's FD alone) would be visibly wrong near q_dot = 0."""
     plant = load_model(4)
-    dyn = MujocoDynamics(plant)
+    dyn = MujocoDynamics(plant, derivatives="fd")
     x = np.concatenate([plant.key_qpos[0] if plant.nkey else np.zeros(4), np.zeros(4)])
     u = gravity_compensation(plant, x[:4])
     A, B = dyn.linearize(x[None], u[None])
@@ -67,7 +67,7 @@ def test_step_is_eq_10_friction_on_the_plant_rigid_body(implicit):
     """One step of the internal model = plant without frictionloss + the arctan Coulomb torque of eq. 10,
     explicit, or linearly implicit (damping B + c_s, applied f + c_s q_dot, c_s = -f'(q_dot))."""
     plant = load_model(4)
-    dyn = MujocoDynamics(plant, implicit_friction=implicit)
+    dyn = MujocoDynamics(plant, implicit_friction=implicit, derivatives="fd")
     np.testing.assert_array_equal(dyn.viscous, FRICTION_VISCOUS[:4])
     np.testing.assert_array_equal(dyn.coulomb, FRICTION_COULOMB[:4])
     np.testing.assert_array_equal(dyn.model.body_mass[1:], plant.body_mass[1:6])
@@ -94,7 +94,7 @@ def test_step_is_eq_10_friction_on_the_plant_rigid_body(implicit):
 
 def test_rollout_and_closed_loop_agree_with_step():
     plant = load_model(7)
-    dyn = MujocoDynamics(plant, substeps=2)
+    dyn = MujocoDynamics(plant, substeps=2, derivatives="fd")
     rng = np.random.default_rng(3)
     x0 = np.concatenate([rng.uniform(-0.5, 0.5, 7), np.zeros(7)])
     us = gravity_compensation(plant, x0[:7]) + rng.normal(size=(20, 7)) * 0.3
@@ -113,23 +113,23 @@ def test_rollout_and_closed_loop_agree_with_step():
 
 def test_mismatched_models_and_bad_arguments():
     plant = load_model(4)
-    heavy = MujocoDynamics(plant, mass_scale=1.2)
+    heavy = MujocoDynamics(plant, mass_scale=1.2, derivatives="fd")
     np.testing.assert_allclose(heavy.model.body_mass[1:], 1.2 * plant.body_mass[1:6])
     np.testing.assert_allclose(heavy.model.body_inertia[1:], 1.2 * plant.body_inertia[1:6])
-    frictionless = MujocoDynamics(plant, friction=False)
+    frictionless = MujocoDynamics(plant, friction=False, derivatives="fd")
     assert not frictionless.viscous.any() and not frictionless.coulomb.any()
     assert not frictionless.model.dof_damping.any()
     x = np.concatenate([np.zeros(4), 0.5 * np.ones(4)])
     u = np.zeros(4)
     # friction decelerates the arm
-    assert np.all(MujocoDynamics(plant).step(x, u)[4:] < frictionless.step(x, u)[4:])
+    assert np.all(MujocoDynamics(plant, derivatives="fd").step(x, u)[4:] < frictionless.step(x, u)[4:])
     # env without plant friction -> internal model without friction
-    assert not MujocoDynamics(load_model(4, friction=False)).coulomb.any()
-    coarse = MujocoDynamics(plant, dt=0.01)
+    assert not MujocoDynamics(load_model(4, friction=False), derivatives="fd").coulomb.any()
+    coarse = MujocoDynamics(plant, dt=0.01, derivatives="fd")
     assert coarse.model.opt.timestep == 0.01 and coarse.step_dt == 0.01
     for kwargs in ({"dt": 0.0}, {"substeps": 0}, {"substeps": 1.5}, {"mass_scale": -1.0}, {"coulomb_steepness": 0.0}):
         with pytest.raises(ValueError):
-            MujocoDynamics(plant, **kwargs)
+            MujocoDynamics(plant, **kwargs, derivatives="fd")
     with pytest.raises(ValueError, match="x0"):
         heavy.rollout(np.zeros(3), np.zeros((5, 4)))
     with pytest.raises(ValueError, match="us"):
@@ -138,7 +138,7 @@ def test_mismatched_models_and_bad_arguments():
 
 def test_control_outside_bounds_has_zero_B_column():
     plant = load_model(4)
-    dyn = MujocoDynamics(plant)
+    dyn = MujocoDynamics(plant, derivatives="fd")
     x = np.zeros(8)
     u = np.array([0.0, 2 * dyn.u_max[1], 0.0, 0.0])
     _, B = dyn.linearize(x[None], u[None])
@@ -152,7 +152,7 @@ def test_control_outside_bounds_has_zero_B_column():
 
 def _trajectory(dof, N, seed=0, **kwargs):
     plant = load_model(dof)
-    dyn = MujocoDynamics(plant, **kwargs)
+    dyn = MujocoDynamics(plant, **kwargs, derivatives="fd")
     rng = np.random.default_rng(seed)
     x0 = np.concatenate([rng.uniform(-0.5, 0.5, dof), 0.1 * rng.normal(size=dof)])
     us = gravity_compensation(plant, x0[:dof]) + rng.normal(size=(N, dof))
@@ -164,7 +164,7 @@ def test_forward_differences_close_to_centred(dof):
     plant, fwd, xs, us = _trajectory(dof, 40, threads=1)
     assert not fwd.fd_centered  # the default at dt = 2 ms
     assert fwd.with_timestep(0.01).fd_centered and not fwd.with_timestep(0.002, 5).fd_centered
-    cen = MujocoDynamics(plant, fd_centered=True, threads=1)
+    cen = MujocoDynamics(plant, fd_centered=True, threads=1, derivatives="fd")
     A, B = fwd.linearize(xs, us)
     Ac, Bc = cen.linearize(xs, us)
     # forward FD error ~ eps |f''|: far below what matters to the solver (A ~ I, B ~ dt / inertia)
@@ -175,7 +175,7 @@ def test_forward_differences_close_to_centred(dof):
 @pytest.mark.parametrize("substeps", [1, 2])
 def test_threaded_linearize_identical_to_serial(substeps):
     plant, serial, xs, us = _trajectory(7, 150, seed=1, substeps=substeps, threads=1)
-    threaded = MujocoDynamics(plant, substeps=substeps, threads=2)
+    threaded = MujocoDynamics(plant, substeps=substeps, threads=2, derivatives="fd")
     A1, B1 = serial.linearize(xs, us)
     A2, B2 = threaded.linearize(xs, us)
     np.testing.assert_array_equal(A1, A2)
@@ -189,4 +189,4 @@ def test_new_option_validation():
     plant = load_model(4)
     for kwargs in ({"threads": 0}, {"threads": 1.5}, {"fd_centered": "yes"}):
         with pytest.raises(ValueError, match=next(iter(kwargs))):
-            MujocoDynamics(plant, **kwargs)
+            MujocoDynamics(plant, **kwargs, derivatives="fd")

@@ -70,7 +70,7 @@ def case(dof: int, friction: str, substeps: int, N: int = 120, seed: int = 0):
     """(dyn, x0 (nx,), us (N, nu) N m, K (N, nu, nx), k (N, nu) N m): a posture held against gravity by
     PD-like gains, smooth torque wiggles on top, a small initial velocity."""
     plant = load_model(dof)
-    dyn = MujocoDynamics(plant, substeps=substeps, threads=1, **FRICTION[friction])
+    dyn = MujocoDynamics(plant, substeps=substeps, threads=1, **FRICTION[friction], derivatives="fd")
     rng = np.random.default_rng(seed + 10 * dof + substeps)
     q0 = rng.uniform(-0.4, 0.4, dof)
     x0 = np.concatenate([q0, 0.05 * rng.normal(size=dof)])
@@ -90,7 +90,7 @@ def case(dof: int, friction: str, substeps: int, N: int = 120, seed: int = 0):
 def test_numpy_views_alias_mujoco_memory():
     """The kernels write d.qpos, d.qvel, d.ctrl, d.qfrc_applied and m.dof_damping through the addresses of
     the bindings' numpy views: MuJoCo must see those writes (and the addresses must be stable)."""
-    dyn = MujocoDynamics(load_model(7), threads=1)
+    dyn = MujocoDynamics(load_model(7), threads=1, derivatives="fd")
     m, d = dyn.model, dyn.data
     for name, arr in (("qpos", lambda: d.qpos), ("qvel", lambda: d.qvel), ("ctrl", lambda: d.ctrl),
                       ("qfrc_applied", lambda: d.qfrc_applied), ("dof_damping", lambda: m.dof_damping)):
@@ -281,7 +281,7 @@ def test_native_threaded_linearize_identical_to_serial(monkeypatch, substeps):
     need_native()
     monkeypatch.setattr(dynamics, "NATIVE", True)
     serial, x0, us, _, _ = case(7, "implicit", substeps, N=160)
-    threaded = MujocoDynamics(serial.source_model, substeps=substeps, threads=2)
+    threaded = MujocoDynamics(serial.source_model, substeps=substeps, threads=2, derivatives="fd")
     xs = serial.rollout(x0, us)
     A1, B1 = serial.linearize(xs, us)
     A2, B2 = threaded.linearize(xs, us)

@@ -181,6 +181,11 @@ class MujocoDynamics:
             docstring).
         threads: threads of :meth:`linearize` (default ``min(2, os.cpu_count())``; 1 = serial). Horizons
             shorter than 64 steps always run serially.
+        derivatives: how :meth:`linearize` computes A, B: ``"pinocchio"`` (analytic, Pinocchio's ABA
+            derivatives, :mod:`wam_ofc_gym.analytic`: 4x faster than the FD and more accurate),
+            ``"fd"`` (MuJoCo's ``mjd_transitionFD`` plus the friction correction) or ``None`` (default):
+            Pinocchio where it is installed and reproduces the model (not with ``joint_limits=True``),
+            else FD.
 
     Attributes:
         model, data: the model's own ``MjModel`` / ``MjData``.
@@ -206,6 +211,7 @@ class MujocoDynamics:
         fd_centered: bool | None = None,
         threads: int | None = None,
         implicit_friction: bool = True,
+        derivatives: str | None = None,
     ):
         if not isinstance(model, mujoco.MjModel):
             raise ValueError(f"model must be a mujoco.MjModel, got {type(model).__name__}")
@@ -297,13 +303,32 @@ class MujocoDynamics:
         self._Aj = np.zeros((self.nx, self.nx))
         self._Bj = np.zeros((self.nx, self.nu))
         self._native_main = None  # (key, referenced objects, _NativeSim) of self.model / self.data, on first use
+        if derivatives not in (None, "fd", "pinocchio"):
+            raise ValueError(f"derivatives must be None, 'fd' or 'pinocchio', got {derivatives!r}")
+        self._derivatives_arg = derivatives
+        self._linearizer = None
+        if derivatives != "fd":
+            from . import analytic
+
+            if derivatives == "pinocchio" or (analytic.available() and not self.joint_limits):
+                self._linearizer = analytic.PinocchioLinearizer(self)
+        self.derivatives = "fd" if self._linearizer is None else "pinocchio"
 
     def __getstate__(self) -> dict:
         """Pickling / ``copy.deepcopy``: everything but the C kernels' cached view (raw addresses, rebuilt on
         first use)."""
         state = self.__dict__.copy()
         state["_native_main"] = None
+        state["_linearizer"] = None  # Pinocchio objects: rebuilt by __setstate__
         return state
+
+    def __setstate__(self, state: dict) -> None:
+        """Restore a pickled / copied model (rebuilding its Pinocchio linearizer)."""
+        self.__dict__.update(state)
+        if self.derivatives == "pinocchio":
+            from . import analytic
+
+            self._linearizer = analytic.PinocchioLinearizer(self)
 
     # ------------------------------------------------------------------ native kernels
     def _native_sim(self, m: mujoco.MjModel, d: mujoco.MjData) -> _NativeSim:
@@ -343,6 +368,7 @@ class MujocoDynamics:
             self.source_model, dt=dt, substeps=substeps, coulomb_steepness=self.steepness,
             mass_scale=self.mass_scale, friction=self.friction, joint_limits=self.joint_limits, fd_eps=self.fd_eps,
             fd_centered=self._fd_centered_arg, threads=self.threads, implicit_friction=self.implicit_friction,
+            derivatives=self._derivatives_arg,
         )
 
     # ------------------------------------------------------------------ eq. 10 (smooth Coulomb part)
@@ -556,6 +582,8 @@ class MujocoDynamics:
         xs = np.asarray(xs, dtype=float)
         if xs.ndim != 2 or xs.shape[0] < N or xs.shape[1] != self.nx:
             raise ValueError(f"xs must have shape ({N + 1}, {self.nx}) or ({N}, {self.nx}), got {xs.shape}")
+        if self._linearizer is not None:
+            return self._linearizer.linearize(xs, us)
         A = np.empty((N, self.nx, self.nx))
         B = np.empty((N, self.nx, self.nu))
         # FD at the clamped control: at a bound MuJoCo differences one-sidedly inwards, so Bj is the

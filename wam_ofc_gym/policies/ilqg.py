@@ -51,7 +51,7 @@ from .base import ObsLayout, PolicyBase
 FILE_FORMAT = 1
 
 #: Options of the internal model that :class:`ILQGPolicy` passes to :class:`~wam_ofc_gym.dynamics.MujocoDynamics`.
-DYNAMICS_OPTIONS = ("coulomb_steepness", "mass_scale", "friction", "fd_eps")
+DYNAMICS_OPTIONS = ("coulomb_steepness", "mass_scale", "friction", "fd_eps", "derivatives")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -125,7 +125,7 @@ class ILQGPolicy(PolicyBase):
         plan_from: ``"nominal"`` (default) or ``"observed"``: the start state to plan from (module note).
         feedback: apply the gains L_k (``False``: open-loop ū_k only, an ablation).
         dynamics: options of the internal model (``mass_scale``, ``friction``, ``coulomb_steepness``,
-            ``fd_eps``), e.g. ``{"mass_scale": 1.1}`` for a mismatched model.
+            ``fd_eps``, ``derivatives``), e.g. ``{"mass_scale": 1.1}`` for a mismatched model.
         cache_size: number of plans kept (least recently used dropped), >= 1.
         verbose: print the solver's per-iteration log.
 
