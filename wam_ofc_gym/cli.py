@@ -6,6 +6,8 @@ Sub-commands:
   paper's tables, figures and claim checks (:func:`wam_ofc_gym.reproduce.reproduce`).
 * ``wam-ofc solve --env WamReach4-v0 --target center --out policy.npz [--no-multires]``: plan one reach with
   ILQG and save the policy.
+* ``wam-ofc readme [--check]``: regenerate the README's measured tables from ``reference/``
+  (:mod:`wam_ofc_gym.report`).
 * ``wam-ofc evaluate policy.npz [--env ...] [--trials 10] [--seed 0]``: run a saved ILQG policy (or an SB3
   agent ``.zip`` saved by ``train/``) for N seeded trials and print the metrics as JSON.
 * ``wam-ofc compare --env WamReach4-v0 --target center --controllers ilqg,min_jerk_a,... [--trials 10]``:
@@ -154,6 +156,17 @@ def cmd_compare(a) -> int:
     return 0
 
 
+def cmd_readme(a) -> int:
+    from .report import update_readme
+
+    same = update_readme(a.readme, a.results, a.bench, check=a.check)
+    if a.check:
+        print(f"{a.readme}: {'up to date' if same else 'STALE: run wam-ofc readme'} with {a.results} and {a.bench}")
+        return 0 if same else 1
+    print(f"{a.readme}: {'unchanged' if same else 'updated'} from {a.results} and {a.bench}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The ``wam-ofc`` argument parser."""
     p = argparse.ArgumentParser(prog="wam-ofc", description="Optimal feedback control for the Barrett WAM (MuJoCo).")
@@ -201,6 +214,12 @@ def build_parser() -> argparse.ArgumentParser:
                    help="coarse-to-fine solve (default: automatic, as ILQGPolicy)")
     c.add_argument("--out", default=None, help="also write the JSON here")
     c.set_defaults(func=cmd_compare)
+    m = sub.add_parser("readme", help="regenerate the README's measured tables from committed results")
+    m.add_argument("--readme", default="README.md")
+    m.add_argument("--results", default="reference/results.json", help="wam-ofc reproduce --out reference")
+    m.add_argument("--bench", default="reference/bench_ilqg.jsonl", help="python bench/ilqg_speed.py > this file")
+    m.add_argument("--check", action="store_true", help="exit 1 if the README is not what the results give")
+    m.set_defaults(func=cmd_readme)
     return p
 
 
