@@ -12,6 +12,7 @@ solver's ``Problem`` protocol. On top of it, the two speed-ups of section IV-C:
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from dataclasses import dataclass, field
 
@@ -168,6 +169,8 @@ class MultiresResult:
         coarse: the coarse-grid solution.
         coarse_iterations, fine_iterations: iteration counts of the two solves.
         coarse_time, fine_time: wall-clock seconds of the two solves (the fine one includes resampling).
+        fine_from: the fine solve's initial guess: ``"coarse"`` (the tracked coarse plan) or ``"gravity"``
+            (g(q0): the guard rejected the coarse plan).
     """
 
     solution: Solution
@@ -176,6 +179,7 @@ class MultiresResult:
     fine_iterations: int
     coarse_time: float
     fine_time: float
+    fine_from: str = "coarse"
 
 
 def solve_multires(
@@ -190,6 +194,7 @@ def solve_multires(
     config: ILQGConfig = ILQGConfig(),
     coarse_config: ILQGConfig | None = None,
     callback=None,
+    guard: bool = False,
     verbose: bool = False,
 ) -> MultiresResult:
     """Multi-resolution solve (section IV-C): coarse solve at ``coarse_dt``, resample, refine on ``problem``.
@@ -223,6 +228,8 @@ def solve_multires(
         config / coarse_config: solver options of the refinement / coarse solve (default: ``config``).
         callback: passed to the refinement's :func:`~wam_ofc_gym.ilqg.solve` (called after every fine
             iteration with its :class:`~wam_ofc_gym.ilqg.IterLog`).
+        guard: check the coarse plan before refining it (:data:`COARSE_GUARD_RATIO`): its solve is capped
+            at :data:`COARSE_GUARD_MAX_ITER` iterations and a poor coarse plan is replaced by g(q0).
     """
     dyn = problem.dynamics
     ratio = coarse_dt / problem.dt
@@ -236,7 +243,10 @@ def solve_multires(
     x0 = np.asarray(x0, dtype=float)
     t0 = time.perf_counter()
     us0 = coarse.gravity_guess(x0) if us_init is None else us_init
-    sol_c = solve(coarse, x0, us0, coarse_config or config, verbose=verbose)
+    ccfg = coarse_config or config
+    if guard and ccfg.max_iter > COARSE_GUARD_MAX_ITER:
+        ccfg = dataclasses.replace(ccfg, max_iter=COARSE_GUARD_MAX_ITER)
+    sol_c = solve(coarse, x0, us0, ccfg, verbose=verbose)
     t1 = time.perf_counter()
     if track:
         us_ref = resample_controls(sol_c.us, problem.N, method)
@@ -245,9 +255,32 @@ def solve_multires(
         _, us_fine = problem.rollout_closed_loop(x0, xs_ref, us_ref, K, np.zeros_like(us_ref), 0.0)
     else:
         us_fine = np.clip(resample_controls(sol_c.us, problem.N, method), problem.u_min, problem.u_max)
+    fine_from = "coarse"
+    if guard and not _coarse_plan_usable(problem, x0, sol_c, us_fine):
+        us_fine, fine_from = problem.gravity_guess(x0), "gravity"
     sol = solve(problem, x0, us_fine, config, callback=callback, verbose=verbose)
     t2 = time.perf_counter()
-    return MultiresResult(sol, sol_c, sol_c.iterations, sol.iterations, t1 - t0, t2 - t1)
+    return MultiresResult(sol, sol_c, sol_c.iterations, sol.iterations, t1 - t0, t2 - t1, fine_from)
+
+
+#: :func:`solve_multires` with ``guard=True`` refines from g(q0) instead of the coarse plan when the coarse
+#: solve did not converge or when the coarse plan, tracked on the fine model, costs more than this many
+#: times its coarse cost: the coarse grid then does not resolve the dynamics. Measured ratios: 4.6-6.7 on
+#: the 4-DoF tasks and 5.8 on the 4-DoF Crocoddyl peer problem (good starts); 3.9 / 1422 / 31 on the 7-DoF
+#: center / left / pose-down tasks and 14.9 on the frictionless 7-DoF peer problem, whose coarse solve
+#: also ran into its iteration limit.
+COARSE_GUARD_RATIO = 10.0
+
+#: Iteration limit of the guarded coarse solve (it only provides the initial guess).
+COARSE_GUARD_MAX_ITER = 150
+
+
+def _coarse_plan_usable(problem: ReachProblem, x0: np.ndarray, sol_c: Solution, us_fine: np.ndarray) -> bool:
+    """Whether the coarse plan is a good start for the fine solve (see :data:`COARSE_GUARD_RATIO`)."""
+    if not sol_c.converged:
+        return False
+    c_fine = problem.cost(problem.rollout(x0, us_fine), us_fine)
+    return bool(np.isfinite(c_fine) and c_fine <= COARSE_GUARD_RATIO * sol_c.cost)
 
 
 # ------------------------------------------------------------------ section IV-C: initialisation library
@@ -351,10 +384,11 @@ class ReachPlan:
 
     Attributes:
         solution: the fine-grid :class:`~wam_ofc_gym.ilqg.Solution` (the plan).
-        strategy: how it was found (``"multires"``, ``"cold"`` or ``"warm"``).
+        strategy: how it was found (``"multires"``, ``"cold"``, ``"warm"`` or ``"cold after a rejected
+            coarse plan"``).
         coarse: the coarse solution of a multi-resolution solve (``None`` otherwise).
         iterations: fine-grid iterations; coarse_iterations: coarse ones (0 if none).
-        time_s: wall-clock seconds of the whole solve.
+        time_s: wall-clock seconds of the whole solve; coarse_time_s: of its coarse solve (0 if none).
     """
 
     solution: Solution
@@ -363,6 +397,7 @@ class ReachPlan:
     iterations: int
     coarse_iterations: int
     time_s: float
+    coarse_time_s: float = 0.0
 
 
 def plan_reach(
@@ -391,10 +426,12 @@ def plan_reach(
     x0 = np.asarray(x0, dtype=float)
     if us_init is not None:
         sol = solve(problem, x0, us_init, config, callback=callback, verbose=verbose)
-        return ReachPlan(sol, "warm", None, sol.iterations, 0, time.perf_counter() - t0)
+        return ReachPlan(sol, "warm", None, sol.iterations, 0, time.perf_counter() - t0, 0.0)
     if use_multires(problem, x0, coarse_dt) if multires is None else multires:
-        mr = solve_multires(problem, x0, coarse_dt=coarse_dt, config=config, callback=callback, verbose=verbose)
-        return ReachPlan(mr.solution, "multires", mr.coarse, mr.fine_iterations, mr.coarse_iterations,
-                         time.perf_counter() - t0)
+        mr = solve_multires(problem, x0, coarse_dt=coarse_dt, config=config, callback=callback, guard=True,
+                            verbose=verbose)
+        strategy = "multires" if mr.fine_from == "coarse" else "cold after a rejected coarse plan"
+        return ReachPlan(mr.solution, strategy, mr.coarse, mr.fine_iterations, mr.coarse_iterations,
+                         time.perf_counter() - t0, mr.coarse_time)
     sol = solve(problem, x0, problem.gravity_guess(x0), config, callback=callback, verbose=verbose)
-    return ReachPlan(sol, "cold", None, sol.iterations, 0, time.perf_counter() - t0)
+    return ReachPlan(sol, "cold", None, sol.iterations, 0, time.perf_counter() - t0, 0.0)

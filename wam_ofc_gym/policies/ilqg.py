@@ -244,9 +244,12 @@ class ILQGPolicy(PolicyBase):
             us0, _ = self._library.nearest(target, x0, n, dt)
         t0 = time.perf_counter()
         if multires:
-            res = solve_multires(problem, x0, us0, coarse_dt=self.coarse_dt, config=self.config, verbose=self.verbose)
+            # the default (multires=None) checks the coarse plan as plan_reach does (problem.COARSE_GUARD_RATIO)
+            res = solve_multires(problem, x0, us0, coarse_dt=self.coarse_dt, config=self.config,
+                                 guard=self.multires is None, verbose=self.verbose)
             sol = res.solution
-            stats = {"coarse_iterations": res.coarse_iterations, "coarse_time": res.coarse_time}
+            stats = {"coarse_iterations": res.coarse_iterations, "coarse_time": res.coarse_time,
+                     "fine_from": res.fine_from}
             if self.init == "library":
                 self._library.add(target, x0, res.coarse.us, self.coarse_dt)
         else:
