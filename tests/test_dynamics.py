@@ -190,3 +190,10 @@ def test_new_option_validation():
     for kwargs in ({"threads": 0}, {"threads": 1.5}, {"fd_centered": "yes"}):
         with pytest.raises(ValueError, match=next(iter(kwargs))):
             MujocoDynamics(plant, **kwargs, derivatives="fd")
+    with pytest.raises(ValueError, match="derivatives"):
+        MujocoDynamics(plant, derivatives="symbolic")
+    with pytest.raises(ValueError, match="joint limits"):
+        MujocoDynamics(plant, joint_limits=True, derivatives="pinocchio")
+    # the default picks Pinocchio where it reproduces the model, FD where it cannot (joint limits)
+    assert MujocoDynamics(plant).derivatives == "pinocchio"
+    assert MujocoDynamics(plant, joint_limits=True).derivatives == "fd"

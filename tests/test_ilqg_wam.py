@@ -192,6 +192,8 @@ def test_bad_options_are_clear_errors(env4):
         ILQGPolicy(env4, plan_from="somewhere")
     with pytest.raises(ValueError, match="coarse_dt"):
         ILQGPolicy(env4, multires=True, coarse_dt=0.003)
+    with pytest.raises(ValueError, match="multires"):
+        ILQGPolicy(env4, multires="yes")
     with pytest.raises(ValueError, match="max_iter"):
         ILQGPolicy(env4, max_iter=0)
     with pytest.raises(RuntimeError, match="reset"):
