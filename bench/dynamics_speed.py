@@ -24,10 +24,8 @@ Usage: ``python bench/dynamics_speed.py [--rounds 7] [--repeat 5] [--dof 4 7]``.
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import statistics
-import time
 
 import gymnasium as gym
 import mujoco
@@ -37,12 +35,11 @@ import wam_ofc_gym  # noqa: F401  (registers the envs)
 from wam_ofc_gym import dynamics as dynamics_module
 from wam_ofc_gym.problem import make_problem
 
+from timing import emit, paired, timed  # noqa: E402  (bench/timing.py)
+
 N = 800
 
 
-def emit(obj: dict) -> None:
-    """Print one JSON line (flushed)."""
-    print(json.dumps(obj), flush=True)
 
 
 def setup(dof: int):
@@ -60,14 +57,6 @@ def setup(dof: int):
     return p.dynamics, x0, us, xs
 
 
-def timed(fn, repeat: int) -> float:
-    """Wall time of the fastest of ``repeat`` consecutive calls, ms."""
-    best = float("inf")
-    for _ in range(repeat):
-        t = time.perf_counter()
-        fn()
-        best = min(best, time.perf_counter() - t)
-    return 1e3 * best
 
 
 def with_path(native: bool, fn):
@@ -84,17 +73,6 @@ def with_path(native: bool, fn):
     return run
 
 
-def paired(variants: dict, rounds: int, repeat: int) -> tuple[dict, list]:
-    """Median ms of each variant over paired rounds (rotating order), and the per-round times (ms, each the
-    fastest of ``repeat`` calls)."""
-    names = list(variants)
-    for f in variants.values():  # warm-up (workers, caches)
-        f()
-    per_round = []
-    for r in range(rounds):
-        order = names[r % len(names):] + names[: r % len(names)]
-        per_round.append({n: timed(variants[n], repeat) for n in order})
-    return {n: statistics.median(t[n] for t in per_round) for n in names}, per_round
 
 
 def bench_closed_loop(dyn, x0, us, xs, rounds: int, repeat: int) -> dict:

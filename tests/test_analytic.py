@@ -20,6 +20,7 @@ import wam_ofc_gym  # noqa: E402,F401  (registers the envs)
 from wam_ofc_gym.analytic import PinocchioLinearizer, available  # noqa: E402
 from wam_ofc_gym.dynamics import MujocoDynamics  # noqa: E402
 from wam_ofc_gym.problem import make_problem  # noqa: E402
+from test_dynamics import numeric_jacobians  # noqa: E402  (tests/ is on sys.path under pytest)
 
 TOL = 1e-6  # relative to the matrix scale, vs centred differences
 TOL_FORWARD = 5e-6  # vs forward differences (MujocoDynamics' default below 5 ms)
@@ -69,27 +70,6 @@ def rel_err(X, ref):
     return float((np.abs(X - ref).reshape(len(ref), -1).max(axis=1) / scale).max())
 
 
-def step_fd(dyn, x, u, eps=1e-6, one_sided_u=None):
-    """Centred FD of dyn.step (forward/backward in u_i when one_sided_u[i] = +1/-1)."""
-    nx, nu = dyn.nx, dyn.nu
-    A = np.empty((nx, nx))
-    B = np.empty((nx, nu))
-    for i in range(nx):
-        e = np.zeros(nx)
-        e[i] = eps
-        A[:, i] = (dyn.step(x + e, u) - dyn.step(x - e, u)) / (2 * eps)
-    f0 = dyn.step(x, u)
-    for i in range(nu):
-        e = np.zeros(nu)
-        e[i] = eps
-        side = 0 if one_sided_u is None else one_sided_u[i]
-        if side == 0:
-            B[:, i] = (dyn.step(x, u + e) - dyn.step(x, u - e)) / (2 * eps)
-        else:
-            B[:, i] = side * (dyn.step(x, u + side * e) - f0) / eps
-    return A, B
-
-
 def test_available():
     assert available()
 
@@ -119,7 +99,7 @@ def test_matches_centred_fd_of_step(trajectories, dof, friction, timing):
     dyn = dynamics_at(dyn0, timing)
     ks = np.linspace(0, len(us) - 1, 12).round().astype(int)  # incl. the start (q_dot = 0)
     A, B = PinocchioLinearizer(dyn).linearize(xs[ks], us[ks])
-    ref = [step_fd(dyn, xs[k], us[k]) for k in ks]
+    ref = [numeric_jacobians(dyn, xs[k], us[k]) for k in ks]
     An = np.stack([r[0] for r in ref])
     Bn = np.stack([r[1] for r in ref])
     assert rel_err(A, An) < TOL
@@ -153,7 +133,7 @@ def test_controls_at_and_beyond_the_bounds(trajectories, dof):
         side = np.zeros(dyn.nu, dtype=int)
         side[0] = -1
         side[2] = 0 if k % 2 == 0 else 1
-        An, Bn = step_fd(dyn, xs[k], us[k], one_sided_u=side)
+        An, Bn = numeric_jacobians(dyn, xs[k], us[k], one_sided_u=side)
         Bn[:, 1] = 0.0
         if k % 2 == 0:
             Bn[:, 2] = 0.0

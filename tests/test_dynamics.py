@@ -8,8 +8,9 @@ from wam_ofc_gym.dynamics import MujocoDynamics
 from wam_ofc_gym.model import FRICTION_COULOMB, FRICTION_VISCOUS, gravity_compensation, load_model
 
 
-def numeric_jacobians(dyn, x, u, eps=1e-6):
-    """Centred finite differences of the model's own step (not MuJoCo's FD)."""
+def numeric_jacobians(dyn, x, u, eps=1e-6, one_sided_u=None):
+    """Centred finite differences of the model's own step (not MuJoCo's FD): x (nx,), u (nu,) ->
+    A (nx, nx), B (nx, nu); forward/backward in u_i where ``one_sided_u[i]`` is +1/-1 (at a torque bound)."""
     nx, nu = dyn.nx, dyn.nu
     A = np.empty((nx, nx))
     B = np.empty((nx, nu))
@@ -17,10 +18,15 @@ def numeric_jacobians(dyn, x, u, eps=1e-6):
         e = np.zeros(nx)
         e[i] = eps
         A[:, i] = (dyn.step(x + e, u) - dyn.step(x - e, u)) / (2 * eps)
+    f0 = dyn.step(x, u)
     for i in range(nu):
         e = np.zeros(nu)
         e[i] = eps
-        B[:, i] = (dyn.step(x, u + e) - dyn.step(x, u - e)) / (2 * eps)
+        side = 0 if one_sided_u is None else one_sided_u[i]
+        if side == 0:
+            B[:, i] = (dyn.step(x, u + e) - dyn.step(x, u - e)) / (2 * eps)
+        else:
+            B[:, i] = side * (dyn.step(x, u + side * e) - f0) / eps
     return A, B
 
 
