@@ -18,7 +18,7 @@ import math
 import re
 from pathlib import Path
 
-__all__ = ["BLOCKS", "bench_tables", "load_bench", "reproduction_table", "update_readme"]
+__all__ = ["BLOCKS", "bench_tables", "claims_list", "load_bench", "reproduction_table", "update_readme"]
 
 _TASK_LABEL = {"wam4": "4-DoF (II)", "wam7": "7-DoF (III)", "wam7pose": "7-DoF pose (IV)"}
 
@@ -33,8 +33,8 @@ def reproduction_table(results: dict) -> str:
     from .reproduce import PAPER
 
     lines = ["| task | target | error [mm] sim / paper | energy Σ\\|u\\| [N·m] sim / paper | "
-             "ILQG iterations (coarse + fine) / paper | plan solve time [s] |",
-             "|---|---|---|---|---|---|"]
+             "ILQG iterations (coarse + fine) / paper | plan solve time [s] | total cost v* executed / plan |",
+             "|---|---|---|---|---|---|---|"]
     for key, rows in results["tasks"].items():
         for target, row in rows.items():
             a = row["ilqg"]
@@ -49,8 +49,15 @@ def reproduction_table(results: dict) -> str:
             p = results["plans"][key][target]
             it = f"{p['coarse_iterations']} + {p['iterations']}" if "coarse_iterations" in p else f"{p['iterations']}"
             lines.append(f"| {_TASK_LABEL.get(key, key)} | {target} | {err} | {energy} | {it} / "
-                         f"{paper.get('iterations', '–')} | {p['solve_time']:.2f} |")
+                         f"{paper.get('iterations', '–')} | {p['solve_time']:.2f} | "
+                         f"{_pm(a['total_cost'], 1)} / {p['cost']:.1f} |")
     return "\n".join(lines)
+
+
+def claims_list(results: dict) -> str:
+    """The claims of :func:`wam_ofc_gym.reproduce.check_claims` as a bullet list (held or not, measured)."""
+    return "\n".join(f"- **{'held' if c['held'] else 'not held'}**: {c['claim']}: {c['detail']}"
+                     for c in results.get("claims", []))
 
 
 def load_bench(path: str | Path) -> list[dict]:
@@ -60,6 +67,10 @@ def load_bench(path: str | Path) -> list[dict]:
 
 def _t(v) -> str:
     return "never" if v is None or (isinstance(v, float) and math.isinf(v)) else f"{v:.2f}"
+
+
+def _secs(v) -> str:
+    return "never" if v is None or (isinstance(v, float) and math.isinf(v)) else f"in {v:.2f} s"
 
 
 def bench_tables(lines: list[dict]) -> str:
@@ -77,9 +88,13 @@ def bench_tables(lines: list[dict]) -> str:
                     out.append(f"| {ln['dof']}-DoF (best {ln['best_cost']:.2f}) | {name} | {s['final_cost']:.2f} | "
                                f"{s['iterations']} | {_t(s['time_to_1pct_s'])} | {s['ms_per_iteration']:.1f} |")
         out.append("")
-        out += [f"{ln['dof']}-DoF: ours / FDDP time to 1 % of the best: {_t(ln['ratio_time_to_1pct'])}, per iteration: "
-                f"{ln['ratio_per_iteration']:.2f} (single-threaded both, 1-min load {ln['load_avg_1min']:.2f})."
-                for ln in peers]
+        for ln in peers:
+            other = ln.get("time_to_other_final_cost", {})
+            out.append(f"{ln['dof']}-DoF: ours / FDDP time to within 1 % of the best: {_t(ln['ratio_time_to_1pct'])} "
+                       f"(0 when FDDP never gets there); ours reaches FDDP's final cost "
+                       f"{_secs(other.get('ours_to_fddp_final_s'))}, FDDP reaches ours "
+                       f"{_secs(other.get('fddp_to_ours_final_s'))}; time per iteration ours / FDDP "
+                       f"{ln['ratio_per_iteration']:.2f} (single-threaded both, 1-min load {ln['load_avg_1min']:.2f}).")
         out.append("")
     speed = [ln for ln in lines if ln.get("case") == "real_speed"]
     if speed:
@@ -103,7 +118,9 @@ def bench_tables(lines: list[dict]) -> str:
 
 #: README blocks and the function generating each (from the reproduction results and the bench lines).
 BLOCKS = {
-    "reproduction": lambda results, bench: reproduction_table(results),
+    "reproduction": lambda results, bench: reproduction_table(results) + "\n\n" + (
+        f"Wall time of the run: {results['meta'].get('wall_time_s', 0):.0f} s."),
+    "claims": lambda results, bench: claims_list(results),
     "solver": lambda results, bench: bench_tables(bench),
 }
 

@@ -1,0 +1,46 @@
+"""The README's measured tables are generated from the committed results (``wam-ofc readme``)."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import pytest
+
+from wam_ofc_gym.report import bench_tables, update_readme
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def test_readme_matches_the_committed_results():
+    results, bench = ROOT / "reference" / "results.json", ROOT / "reference" / "bench_ilqg.jsonl"
+    assert update_readme(ROOT / "README.md", results, bench, check=True), (
+        "README.md is stale: run `wam-ofc readme` after `wam-ofc reproduce --out reference` / the bench")
+
+
+def test_readme_update_rewrites_only_the_blocks(tmp_path):
+    readme = tmp_path / "README.md"
+    text = (ROOT / "README.md").read_text()
+    stale = text.replace("<!-- generated:claims -->\n", "<!-- generated:claims -->\n- a typed, stale line\n", 1)
+    readme.write_text(stale)
+    args = (readme, ROOT / "reference" / "results.json", ROOT / "reference" / "bench_ilqg.jsonl")
+    assert not update_readme(*args, check=True)
+    assert readme.read_text() == stale  # --check writes nothing
+    assert not update_readme(*args)
+    assert readme.read_text() == text
+    readme.write_text("no blocks here\n")
+    with pytest.raises(ValueError, match="generated:reproduction"):
+        update_readme(*args)
+
+
+def test_bench_table_says_never_for_infinity():
+    solver = {"final_cost": 176.0, "iterations": 500, "time_to_1pct_s": math.inf, "ms_per_iteration": 35.0}
+    ours = {"final_cost": 168.7, "iterations": 156, "time_to_1pct_s": 4.2, "ms_per_iteration": 25.0}
+    line = json.loads(json.dumps({"case": "crocoddyl_peer", "dof": 7, "best_cost": 168.7, "ours": ours,
+                                  "fddp": solver, "ratio_time_to_1pct": 0.0, "ratio_per_iteration": 0.71,
+                                  "load_avg_1min": 0.5}))
+    out = bench_tables([line])
+    assert "| 7-DoF (best 168.70) | fddp | 176.00 | 500 | never | 35.0 |" in out
+    assert "| 7-DoF (best 168.70) | ours | 168.70 | 156 | 4.20 | 25.0 |" in out
+    assert "FDDP reaches ours never" in out  # no time_to_other_final_cost given
