@@ -29,7 +29,7 @@ from collections.abc import Callable
 import numpy as np
 
 from .backward import Backward
-from .forward import as_array, finite_cost, line_search, rollout_closed_loop_python
+from .forward import LineSearchResult, as_array, finite_cost, line_search, rollout_closed_loop_python
 from .types import CostDerivatives, ILQGConfig, IterLog, NonFiniteError, Problem, Solution, Status
 
 __all__ = ["solve"]
@@ -148,6 +148,28 @@ class _Run:
             raise ValueError("problem.rollout_closed_loop must clip the controls to [u_min, u_max]")
         return xs_n, us_n
 
+    def forward(self, first_alpha: int) -> tuple[LineSearchResult, Status | None, int]:
+        """Line search about the nominal trajectory, then the regularisation schedule.
+
+        Returns the line search's result, the status it implies (converged on a full step with a small
+        reduction, or REGULARIZATION_FAILED; ``None`` to go on) and the next search's first step index.
+        """
+        cfg, mu_used, status = self.cfg, self.mu, None
+        ls = line_search(self.rollout, lambda xs, us: finite_cost(self.problem, xs, us), self.cost,
+                         self.bw.dV1, self.bw.dV2, cfg.alphas, cfg.z_min, first_alpha)
+        if ls.accepted:
+            if cfg.alpha_adaptive:
+                first_alpha = max(ls.index - 1, 0)
+            self.xs, self.us, self.cost = ls.xs, ls.us, ls.cost
+            self.derivs_current = self.gains_current = False
+            if ls.index == 0 and ls.reduction < cfg.tol * abs(self.cost) and mu_used <= cfg.grad_mu_max:
+                status = Status.CONVERGED_COST
+        else:
+            first_alpha = 0  # the next (more regularised) search tries every step again
+        if status is None and not self.schedule(ls.accepted, ls.alpha):
+            status = Status.REGULARIZATION_FAILED
+        return ls, status, first_alpha
+
     def schedule(self, accepted: bool, alpha: float) -> bool:
         """Crocoddyl's regularisation schedule after a line search; False once ``mu`` exceeds ``mu_max``."""
         cfg = self.cfg
@@ -167,6 +189,30 @@ class _Run:
             self.gains_current = True
         else:
             self.mu = mu
+
+
+def _check_inputs(problem: Problem, x0, us_init, cfg) -> tuple[np.ndarray, np.ndarray]:
+    """Validated copies of ``x0`` (nx,) and ``us_init`` (N, nu); errors name the argument."""
+    if not isinstance(cfg, ILQGConfig):
+        raise TypeError(f"config must be an ILQGConfig, got {type(cfg).__name__}")
+    nx, nu, N = int(problem.nx), int(problem.nu), int(problem.N)
+    if nx < 1 or nu < 1 or N < 1:
+        raise ValueError(f"problem dimensions must be >= 1, got nx={nx}, nu={nu}, N={N}")
+    x0 = as_array("x0", x0, (nx,)).copy()
+    if not np.isfinite(x0).all():
+        raise NonFiniteError("x0 is not finite")
+    us_init = as_array("us_init", us_init, (N, nu))
+    if not np.isfinite(us_init).all():
+        raise NonFiniteError("us_init is not finite")
+    return x0, us_init
+
+
+def _print_iteration(e: IterLog) -> None:
+    print(
+        f"iter {e.iteration:4d}  cost {e.cost:.8e}  red {e.reduction:.3e}  exp {e.expected:.3e}  "
+        f"mu {e.mu:.2e}  alpha {e.alpha:.4g}  grad {e.grad_norm:.2e}  [ms: lin {1e3 * e.t_linearize:.1f} "
+        f"quad {1e3 * e.t_quadratize:.1f} bwd {1e3 * e.t_backward:.1f} fwd {1e3 * e.t_forward:.1f}]"
+    )
 
 
 def solve(
@@ -197,24 +243,13 @@ def solve(
         NonFiniteError: the initial rollout or its cost is not finite (nothing valid to return).
     """
     cfg = config
-    if not isinstance(cfg, ILQGConfig):
-        raise TypeError(f"config must be an ILQGConfig, got {type(cfg).__name__}")
-    nx, nu, N = int(problem.nx), int(problem.nu), int(problem.N)
-    if nx < 1 or nu < 1 or N < 1:
-        raise ValueError(f"problem dimensions must be >= 1, got nx={nx}, nu={nu}, N={N}")
-    x0 = as_array("x0", x0, (nx,)).copy()
-    if not np.isfinite(x0).all():
-        raise NonFiniteError("x0 is not finite")
-    us_init = as_array("us_init", us_init, (N, nu))
-    if not np.isfinite(us_init).all():
-        raise NonFiniteError("us_init is not finite")
+    x0, us_init = _check_inputs(problem, x0, us_init, cfg)
     run = _Run(problem, x0, us_init, cfg)
-    alphas = cfg.alphas
     first_alpha = 0  # index into alphas where the next line search starts (alpha_adaptive)
     logs: list[IterLog] = []
     status: Status | None = None
     if verbose:
-        print(f"iLQG: N={N} nx={nx} nu={nu} initial cost {run.cost:.6e}")
+        print(f"iLQG: N={run.N} nx={run.nx} nu={run.nu} initial cost {run.cost:.6e}")
     iteration = 0
     while iteration < cfg.max_iter:
         iteration += 1
@@ -240,21 +275,8 @@ def solve(
         if status is None:
             # 4. forward pass: u^{i+1} = u^i + du^i with a line search on alpha
             t0 = time.perf_counter()
-            ls = line_search(run.rollout, lambda xs, us: finite_cost(problem, xs, us), run.cost,
-                             run.bw.dV1, run.bw.dV2, alphas, cfg.z_min, first_alpha)
+            ls, status, first_alpha = run.forward(first_alpha)
             t_fwd = time.perf_counter() - t0
-            if ls.accepted:
-                if cfg.alpha_adaptive:
-                    first_alpha = max(ls.index - 1, 0)
-                full_step = ls.index == 0
-                run.xs, run.us, run.cost = ls.xs, ls.us, ls.cost
-                run.derivs_current = run.gains_current = False
-                if full_step and ls.reduction < cfg.tol * abs(run.cost) and mu_used <= cfg.grad_mu_max:
-                    status = Status.CONVERGED_COST
-            else:
-                first_alpha = 0  # the next (more regularised) search tries every step again
-            if status is None and not run.schedule(ls.accepted, ls.alpha):
-                status = Status.REGULARIZATION_FAILED
         entry = IterLog(
             iteration=iteration, cost=run.cost, reduction=ls.reduction if ls else 0.0,
             expected=ls.expected if ls else run.expected, mu=mu_used, alpha=ls.alpha if ls else 0.0,
@@ -263,11 +285,7 @@ def solve(
         )
         logs.append(entry)
         if verbose:
-            print(
-                f"iter {iteration:4d}  cost {run.cost:.8e}  red {entry.reduction:.3e}  exp {entry.expected:.3e}  "
-                f"mu {mu_used:.2e}  alpha {entry.alpha:.4g}  grad {run.grad_norm:.2e}  "
-                f"[ms: lin {1e3 * t_lin:.1f} quad {1e3 * t_quad:.1f} bwd {1e3 * t_bwd:.1f} fwd {1e3 * t_fwd:.1f}]"
-            )
+            _print_iteration(entry)
         if callback is not None and callback(entry) is True and status is None:
             status = Status.USER_STOPPED
         if status is not None:

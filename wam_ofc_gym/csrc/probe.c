@@ -1,2 +1,0 @@
-/* placeholder probe: returns the ABI version of this library */
-int wam_native_abi(void) { return 1; }
