@@ -510,6 +510,10 @@ def test_box_qp_special_cases():
         ("alpha_factor", 1.0),
         ("z_min", 1.0),
         ("z_min", -0.1),
+        ("mu_inc_alpha", 1.0),
+        ("mu_inc_alpha", -0.1),
+        ("mu_dec_alpha", 1.0),
+        ("mu_dec_alpha", 0.2),  # below mu_inc_alpha (0.3)
         ("regularization", "tikhonov"),
         ("boxqp_max_iter", 0),
         ("refresh_gains", "yes"),

@@ -18,7 +18,7 @@ import pytest
 import wam_ofc_gym  # noqa: F401  (registers the envs)
 from wam_ofc_gym.ilqg import ILQGConfig, solve
 from wam_ofc_gym.policies.ilqg import ILQGPolicy
-from wam_ofc_gym.problem import make_problem, solve_multires
+from wam_ofc_gym.problem import make_problem, plan_reach, solve_multires, use_multires
 
 TIGHT = ILQGConfig(tol=1e-10, grad_tol=1e-9, max_iter=1000)
 
@@ -40,6 +40,23 @@ def test_regression_short_left_reach_reaches_the_optimum():
     assert sol.cost < 500.0  # the old stopping rule ended at 830.8
     assert tight.cost <= sol.cost <= tight.cost * (1 + 1e-3)
     env.close()
+
+
+def test_plan_reach_strategies_and_bad_input():
+    env, _, _, x0 = _start("center", horizon=200)
+    p = make_problem(env, threads=1)
+    assert use_multires(p, x0)  # the 4-DoF arm: 10 ms resolves its friction dynamics
+    env7 = gym.make("WamReach7-v0")
+    env7.reset(seed=0)
+    assert not use_multires(make_problem(env7, threads=1), env7.unwrapped.state())  # the light wrist does not
+    cold = plan_reach(p, x0, multires=False)
+    assert cold.strategy == "cold" and cold.coarse is None and cold.coarse_iterations == 0
+    warm = plan_reach(p, x0, cold.solution.us)
+    assert warm.strategy == "warm" and warm.solution.cost <= cold.solution.cost * (1 + 1e-6)
+    with pytest.raises(ValueError, match="multires"):
+        plan_reach(p, x0, multires="yes")
+    env.close()
+    env7.close()
 
 
 @pytest.mark.slow

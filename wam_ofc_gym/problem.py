@@ -422,6 +422,8 @@ def plan_reach(
         coarse_dt: coarse step of the multi-resolution solve, s.
         callback: called after every fine-grid iteration with its :class:`~wam_ofc_gym.ilqg.IterLog`.
     """
+    if multires is not None and not isinstance(multires, (bool, np.bool_)):
+        raise ValueError(f"multires must be True, False or None (automatic), got {multires!r}")
     t0 = time.perf_counter()
     x0 = np.asarray(x0, dtype=float)
     if us_init is not None:
