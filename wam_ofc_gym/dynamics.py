@@ -58,7 +58,6 @@ from __future__ import annotations
 
 import copy
 import ctypes
-import math
 import os
 import threading
 
@@ -67,6 +66,15 @@ import numpy as np
 
 from . import native
 from .model import load_model
+from .sim_native import (  # noqa: F401  (re-exported: the tests read dynamics._KERNELS)
+    _FRICTION_EXPLICIT,
+    _FRICTION_IMPLICIT,
+    _FRICTION_NONE,
+    _KERNELS,
+    _MJ_SET_STATE,
+    _NativeSim,
+    _atan,
+)
 
 TWO_OVER_PI = 2.0 / np.pi
 FD_CENTERED_FROM_DT = 0.005
@@ -76,78 +84,6 @@ NATIVE = True
 """Switch of the C kernels (``wam_ofc_gym/csrc/sim.c``): when true and the native library is loaded, the
 per-step loops run in C; when false (or without the library) the pure-Python reference path runs. Read at
 every call, so tests can monkeypatch it (``monkeypatch.setattr(dynamics, "NATIVE", False)``)."""
-
-# friction modes of the C kernels (enum in sim.c)
-_FRICTION_NONE, _FRICTION_EXPLICIT, _FRICTION_IMPLICIT = 0, 1, 2
-
-
-class _NativeSim(ctypes.Structure):
-    """ctypes mirror of ``wam_sim`` in ``csrc/sim.c`` (same fields, same order): one (mjModel, mjData)
-    pair, the MuJoCo function pointers and the model's friction parameters."""
-
-    _fields_ = [
-        ("m", ctypes.c_void_p),  # mjModel*
-        ("d", ctypes.c_void_p),  # mjData*
-        ("mj_step", ctypes.c_void_p),
-        ("mjd_transitionFD", ctypes.c_void_p),
-        ("mj_setState", ctypes.c_void_p),
-        ("qpos", ctypes.c_void_p),  # (nq,) rad
-        ("qvel", ctypes.c_void_p),  # (nv,) rad/s
-        ("ctrl", ctypes.c_void_p),  # (nu,) N m
-        ("qfrc_applied", ctypes.c_void_p),  # (nv,) N m
-        ("dof_damping", ctypes.c_void_p),  # (nv,) N m s/rad, of the model
-        ("viscous", ctypes.c_void_p),  # (nv,) B, N m s/rad
-        ("c", ctypes.c_void_p),  # (nv,) b_c (2/pi), N m
-        ("steepness", ctypes.c_double),  # s, s/rad
-        ("nq", ctypes.c_int),
-        ("nv", ctypes.c_int),
-        ("nu", ctypes.c_int),
-        ("substeps", ctypes.c_int),
-        ("friction_mode", ctypes.c_int),
-        ("time_sig", ctypes.c_int),  # mjSTATE_TIME
-    ]
-
-
-def _load_kernels():
-    """(library, mj_setState address) when the native library has the kernels of sim.c, else (None, None)."""
-    lib = native.LIB
-    if lib is None or native.MJ.lib is None:
-        return None, None
-    try:
-        fns = (lib.wam_sim_struct_size, lib.wam_sim_rollout, lib.wam_sim_rollout_closed_loop,
-               lib.wam_sim_linearize_range)
-        set_state = ctypes.cast(native.MJ.lib.mj_setState, ctypes.c_void_p)
-    except AttributeError:  # a library built without sim.c, or a libmujoco without mj_setState
-        return None, None
-    fns[0].restype = ctypes.c_int
-    fns[0].argtypes = []
-    if fns[0]() != ctypes.sizeof(_NativeSim):
-        return None, None
-    vp, i32 = ctypes.c_void_p, ctypes.c_int
-    sim = ctypes.POINTER(_NativeSim)
-    for f, args in (
-        (fns[1], [sim, i32, vp, vp]),
-        (fns[2], [sim, i32, vp, vp, vp, vp, vp, i32, vp, vp]),
-        (fns[3], [sim, ctypes.c_double, i32, i32, i32, vp, vp, vp, vp, vp, vp, vp]),
-    ):
-        f.restype = i32
-        f.argtypes = args
-    return lib, set_state
-
-
-_KERNELS, _MJ_SET_STATE = _load_kernels()
-
-
-def _atan(a: np.ndarray) -> np.ndarray:
-    """arctan of a (n,) array with the C library's ``atan`` (``math.atan``), the one the C kernels call, rad.
-
-    The model's step uses this instead of ``np.arctan``, whose SIMD version (numpy on AVX-512 machines)
-    differs from libm's in the last bit for about 1 input in 2500. Such a bit is harmless by itself, but
-    the finite differences of :meth:`MujocoDynamics.linearize` amplify it (a substep state one ulp off
-    changes A, B by ~1e-10 relative); with one atan both paths give the same numbers on every machine.
-    """
-    return np.fromiter(map(math.atan, a), dtype=float, count=len(a))
-
 
 def _use_native() -> bool:
     """True when the C kernels are loaded and :data:`NATIVE` is set."""
