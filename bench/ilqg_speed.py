@@ -338,7 +338,7 @@ def run_ours(problem, x0, planner: str) -> dict:
         T = tr.elapsed()
         extra, iters = {}, sol.iterations
     return {"final_cost": float(sol.cost), "iterations": int(iters), "time_s": T, "trace": list(tr.points),
-            "status": sol.status.name, **extra}
+            "status": sol.status.name, "us": sol.us, **extra}
 
 
 def run_crocoddyl(crocoddyl, peer: dict, kind: str) -> dict:
@@ -415,6 +415,11 @@ def crocoddyl_peer(dof: int, rounds: int) -> None:
     check = dict(peer["check"])
     for n in ("fddp", "boxfddp"):
         check[f"final_cost_{n}_vs_our_model"] = abs(res[n]["final_cost"] - res[n]["cost_on_our_model"])
+    # and the other way round: our final controls rolled out and priced by Crocoddyl's problem
+    for n in ("ours", "ours_cold"):
+        us = runs[n][0]["us"]
+        xs_c = peer["croc"].rollout(list(us))
+        check[f"final_cost_{n}_on_crocoddyl_model"] = abs(float(peer["croc"].calc(xs_c, list(us))) - res[n]["final_cost"])
     other = {
         "ours_to_fddp_final_s": median([time_to_reach(r["trace"], res["fddp"]["final_cost"]) for r in runs["ours"]]),
         "fddp_to_ours_final_s": median([time_to_reach(r["trace"], res["ours"]["final_cost"]) for r in runs["fddp"]]),
