@@ -1,7 +1,7 @@
 """Speed and agreement of the planner's linearisation: MuJoCo finite differences vs Pinocchio's ABA derivatives.
 
 For the 4- and 7-DoF reach (``WamReach{4,7}-v0``, ``reset(seed=0, options={"target": "left"})``,
-``make_problem(env, threads=1)``: dt = 2 ms, N = 800) along the real state trajectory of the gravity guess plus
+``make_problem(env, threads=1, derivatives="fd")``: dt = 2 ms, N = 800) along the real state trajectory of the gravity guess plus
 small random torques, prints one JSON object per line:
 
 * ``{"case": "linearize", "dof", "N", "dt", "fd_ms", "pinocchio_ms", "bare_transitionFD_ms",
@@ -49,7 +49,7 @@ def setup(dof: int):
     small random torques (5% of the bounds), rolled out on the internal model."""
     env = gym.make(f"WamReach{dof}-v0")
     env.reset(seed=0, options={"target": "left"})
-    p = make_problem(env, threads=1)
+    p = make_problem(env, threads=1, derivatives="fd")  # the FD path (the default linearises with Pinocchio)
     if p.N != N:
         raise RuntimeError(f"expected a horizon of {N} steps, got {p.N}")
     x0 = env.unwrapped.state()

@@ -48,7 +48,7 @@ def setup(dof: int):
     env.reset(seed=0)
     d = env.unwrapped.data
     x0 = np.concatenate([d.qpos, d.qvel])
-    p = make_problem(env, threads=1)
+    p = make_problem(env, threads=1, derivatives="fd")  # the FD path (the default linearises with Pinocchio)
     if p.N != N:
         raise RuntimeError(f"expected a horizon of {N} steps, got {p.N}")
     us = p.gravity_guess(x0)
