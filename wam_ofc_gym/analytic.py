@@ -100,12 +100,11 @@ Pinocchio data; the FD path can split the steps over threads).
 from __future__ import annotations
 
 import copy
-import math
 
 import mujoco
 import numpy as np
 
-from .model import ASSETS, arm_spec
+from .model import ASSETS, arm_spec, full_mass_matrix
 
 _AVAILABLE: bool | None = None
 
@@ -123,24 +122,11 @@ def available() -> bool:
     return _AVAILABLE
 
 
-def _atan(a: np.ndarray) -> np.ndarray:
-    """arctan with the C library's ``atan`` (as :mod:`wam_ofc_gym.dynamics` steps), (n,) rad."""
-    return np.fromiter(map(math.atan, a), dtype=float, count=len(a))
-
-
 def _quat_to_mat(quat: np.ndarray) -> np.ndarray:
     """(3, 3) rotation matrix of a MuJoCo unit quaternion (w, x, y, z)."""
     R = np.empty(9)
     mujoco.mju_quat2Mat(R, np.asarray(quat, dtype=float))
     return R.reshape(3, 3)
-
-
-def _full_mass_matrix(m: mujoco.MjModel, d: mujoco.MjData, out: np.ndarray) -> None:
-    """MuJoCo's dense M (nv, nv) into ``out`` (``mj_fullM``'s signature changed across MuJoCo versions)."""
-    try:
-        mujoco.mj_fullM(m, d, out)  # MuJoCo >= 3.3: (m, d, dst)
-    except TypeError:  # pragma: no cover - older MuJoCo: (m, dst, qM)
-        mujoco.mj_fullM(m, out, d.qM)
 
 
 def _frameless_copy(pin, model):
@@ -248,7 +234,6 @@ class PinocchioLinearizer:
         d = mujoco.MjData(m)
         pd = pm.createData()
         rng = np.random.default_rng(0)
-        M = np.zeros((self.nv, self.nv))
         pm.armature = self._armature
         for _ in range(3):
             q = rng.uniform(-1.5, 1.5, self.nq)
@@ -256,7 +241,7 @@ class PinocchioLinearizer:
             d.qpos[:] = q
             d.qvel[:] = v
             mujoco.mj_forward(m, d)
-            _full_mass_matrix(m, d, M)
+            M = full_mass_matrix(m, d)
             Mp = pin.crba(pm, pd, q)
             Mp = np.triu(Mp) + np.triu(Mp, 1).T
             bp = pin.rnea(pm, pd, q, v, np.zeros(self.nv))
@@ -277,8 +262,6 @@ class PinocchioLinearizer:
         V = np.empty((N, s, self.nv))
         m, d = self._mj_model, self._mj_data
         m.dof_damping[:] = dyn.viscous
-        implicit, coul = dyn.implicit_friction, dyn._has_coulomb
-        c, st = dyn._c, dyn.steepness
         for t in range(N):
             d.qpos[:] = xs[t, :nq]
             d.qvel[:] = xs[t, nq:]
@@ -287,11 +270,7 @@ class PinocchioLinearizer:
             Q[t, 0] = xs[t, :nq]
             V[t, 0] = xs[t, nq:]
             for j in range(1, s):
-                if implicit:
-                    dyn._prepare_friction(m, d)  # dof_damping = B + c_s, qfrc_applied, as the dynamics steps
-                elif coul:
-                    d.qfrc_applied[:] = -c * _atan(st * d.qvel)
-                mujoco.mj_step(m, d)
+                dyn._substep(m, d)  # the friction set up as the dynamics steps it
                 Q[t, j] = d.qpos
                 V[t, j] = d.qvel
         m.dof_damping[:] = dyn.viscous

@@ -335,19 +335,20 @@ class MujocoDynamics:
         """Apply u for ``substeps`` MuJoCo steps from the current state of ``self.data``."""
         m, d = self.model, self.data
         d.ctrl[:] = u
+        for _ in range(self.substeps):
+            self._substep(m, d)
         if self.implicit_friction:
-            for _ in range(self.substeps):
-                self._prepare_friction(m, d)
-                mujoco.mj_step(m, d)
             m.dof_damping[:] = self.viscous
+
+    def _substep(self, m: mujoco.MjModel, d: mujoco.MjData) -> None:
+        """One MuJoCo step of ``(m, d)`` (a copy of :attr:`model`) with the friction of eq. 10 set up as this
+        model steps it (linearly implicit, explicit or none). With implicit friction it leaves
+        ``m.dof_damping = B + c_s``: the caller restores ``viscous`` after its last substep."""
+        if self.implicit_friction:
+            self._prepare_friction(m, d)
         elif self._has_coulomb:
-            c, s = self._c, self.steepness
-            for _ in range(self.substeps):
-                d.qfrc_applied[:] = -c * _atan(s * d.qvel)
-                mujoco.mj_step(m, d)
-        else:
-            for _ in range(self.substeps):
-                mujoco.mj_step(m, d)
+            d.qfrc_applied[:] = -self._c * _atan(self.steepness * d.qvel)
+        mujoco.mj_step(m, d)
 
     def _prepare_friction(self, m: mujoco.MjModel, d: mujoco.MjData):
         """Set up one MuJoCo step with the arctan Coulomb friction of eq. 10 treated linearly implicitly.
