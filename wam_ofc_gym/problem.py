@@ -252,11 +252,12 @@ def solve_multires(
         us_ref = resample_controls(sol_c.us, problem.N, method)
         xs_ref = np.repeat(sol_c.xs[:-1], ratio, axis=0)
         K = np.repeat(sol_c.K, ratio, axis=0)
-        _, us_fine = problem.rollout_closed_loop(x0, xs_ref, us_ref, K, np.zeros_like(us_ref), 0.0)
+        xs_fine, us_fine = problem.rollout_closed_loop(x0, xs_ref, us_ref, K, np.zeros_like(us_ref), 0.0)
     else:
         us_fine = np.clip(resample_controls(sol_c.us, problem.N, method), problem.u_min, problem.u_max)
+        xs_fine = None
     fine_from = "coarse"
-    if guard and not _coarse_plan_usable(problem, x0, sol_c, us_fine):
+    if guard and not _coarse_plan_usable(problem, x0, sol_c, xs_fine, us_fine):
         us_fine, fine_from = problem.gravity_guess(x0), "gravity"
     sol = solve(problem, x0, us_fine, config, callback=callback, verbose=verbose)
     t2 = time.perf_counter()
@@ -275,11 +276,16 @@ COARSE_GUARD_RATIO = 10.0
 COARSE_GUARD_MAX_ITER = 150
 
 
-def _coarse_plan_usable(problem: ReachProblem, x0: np.ndarray, sol_c: Solution, us_fine: np.ndarray) -> bool:
-    """Whether the coarse plan is a good start for the fine solve (see :data:`COARSE_GUARD_RATIO`)."""
+def _coarse_plan_usable(problem: ReachProblem, x0: np.ndarray, sol_c: Solution, xs_fine: np.ndarray | None,
+                        us_fine: np.ndarray) -> bool:
+    """Whether the coarse plan is a good start for the fine solve (see :data:`COARSE_GUARD_RATIO`):
+    ``us_fine`` (N, nu) N m on the fine grid, ``xs_fine`` (N+1, nx) its fine rollout (the tracking's states;
+    ``None``: rolled out here)."""
     if not sol_c.converged:
         return False
-    c_fine = problem.cost(problem.rollout(x0, us_fine), us_fine)
+    if xs_fine is None:
+        xs_fine = problem.rollout(x0, us_fine)
+    c_fine = problem.cost(xs_fine, us_fine)
     return bool(np.isfinite(c_fine) and c_fine <= COARSE_GUARD_RATIO * sol_c.cost)
 
 
@@ -363,8 +369,16 @@ def dissipation_rate(dynamics: MujocoDynamics, q: np.ndarray) -> float:
     d.qpos[:] = np.asarray(q, dtype=float)
     mujoco.mj_forward(m, d)
     M = full_mass_matrix(m, d)
-    D = dynamics.viscous + dynamics.coulomb * (2.0 / np.pi) * dynamics.steepness
+    D = dynamics.viscous - dynamics.coulomb_derivative(np.zeros(dynamics.nv))  # B + c_s at rest
     return float(np.max(np.abs(np.linalg.eigvals(np.linalg.solve(M, np.diag(D))))))
+
+
+def check_multires(multires) -> bool | None:
+    """The ``multires`` option of :func:`plan_reach` and :class:`~wam_ofc_gym.policies.ilqg.ILQGPolicy`:
+    ``True``, ``False`` or ``None`` (automatic, :func:`use_multires`); ``ValueError`` otherwise."""
+    if multires is not None and not isinstance(multires, (bool, np.bool_)):
+        raise ValueError(f"multires must be True, False or None (automatic), got {multires!r}")
+    return None if multires is None else bool(multires)
 
 
 def use_multires(problem: ReachProblem, x0: np.ndarray, coarse_dt: float = 0.01) -> bool:
@@ -418,20 +432,21 @@ def plan_reach(
         problem: the fine-grid problem. x0: (nx,) start state (rad, rad/s).
         us_init: (N, nu) warm start on the fine grid, N m (``None``: from g(q0), coarse-to-fine or not).
         config: solver options.
-        multires: coarse-to-fine (``True``), direct (``False``) or ``None``: :func:`use_multires`.
+        multires: coarse-to-fine (``True``), direct (``False``) or ``None``: :func:`use_multires`, with the
+            coarse plan checked before it is refined (``guard`` of :func:`solve_multires`).
         coarse_dt: coarse step of the multi-resolution solve, s.
         callback: called after every fine-grid iteration with its :class:`~wam_ofc_gym.ilqg.IterLog`.
     """
-    if multires is not None and not isinstance(multires, (bool, np.bool_)):
-        raise ValueError(f"multires must be True, False or None (automatic), got {multires!r}")
+    multires = check_multires(multires)
     t0 = time.perf_counter()
     x0 = np.asarray(x0, dtype=float)
     if us_init is not None:
         sol = solve(problem, x0, us_init, config, callback=callback, verbose=verbose)
         return ReachPlan(sol, "warm", None, sol.iterations, 0, time.perf_counter() - t0, 0.0)
     if use_multires(problem, x0, coarse_dt) if multires is None else multires:
-        mr = solve_multires(problem, x0, coarse_dt=coarse_dt, config=config, callback=callback, guard=True,
-                            verbose=verbose)
+        # the automatic choice checks the coarse plan (COARSE_GUARD_RATIO); multires=True is obeyed as given
+        mr = solve_multires(problem, x0, coarse_dt=coarse_dt, config=config, callback=callback,
+                            guard=multires is None, verbose=verbose)
         strategy = "multires" if mr.fine_from == "coarse" else "cold after a rejected coarse plan"
         return ReachPlan(mr.solution, strategy, mr.coarse, mr.fine_iterations, mr.coarse_iterations,
                          time.perf_counter() - t0, mr.coarse_time)

@@ -43,7 +43,7 @@ import numpy as np
 
 from ..fileio import atomic_open
 from ..ilqg import ILQGConfig, Solution, solve
-from ..problem import InitLibrary, ReachProblem, make_problem, solve_multires, use_multires
+from ..problem import InitLibrary, ReachProblem, check_multires, make_problem, solve_multires, use_multires
 from ..tasks import Target
 from .base import ObsLayout, PolicyBase
 
@@ -187,9 +187,7 @@ class ILQGPolicy(PolicyBase):
         self.horizon = int(u.horizon)
         self.N = self.horizon // self.frame_skip
         self.plan_dt = float(u.model.opt.timestep) * self.frame_skip
-        if multires is not None and not isinstance(multires, (bool, np.bool_)):
-            raise ValueError(f"multires must be True, False or None (automatic), got {multires!r}")
-        self.multires = None if multires is None else bool(multires)
+        self.multires = check_multires(multires)
         if self.multires:
             ratio = self.coarse_dt / self.plan_dt
             if not (self.coarse_dt > 0 and abs(ratio - round(ratio)) < 1e-9 and round(ratio) >= 1
