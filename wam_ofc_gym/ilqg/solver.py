@@ -13,10 +13,10 @@ until "the cost cannot be significantly decreased": the expected reduction of th
 feed-forward gradient, is small at low regularisation (:class:`~.types.ILQGConfig`, ``tol`` and
 ``grad_tol``). The result's ``K`` is the paper's ``L_k`` of **eqs. 7-8**: ``u = u_bar_k + L_k (x_k - x_bar_k)``.
 
-Regularisation schedule (measured, see the README): Crocoddyl's. ``mu`` is multiplied by ``mu_factor`` (10)
-when the backward pass fails, when no step is accepted, or when the accepted step is tiny
-(``alpha <= 0.01``), divided by it only after a long step (``alpha > 0.5``), and never drops below
-``mu_min``. Tassa's multiplicative schedule that lowers ``mu`` after every accepted step (and to 0 below
+Regularisation schedule (measured, see the README): Crocoddyl's, with its threshold raised. ``mu`` is
+multiplied by ``mu_factor`` (10) when the backward pass fails, when no step is accepted, or when the
+accepted step is short (``alpha <= mu_inc_alpha = 0.3``; Crocoddyl: 0.01), divided by it only after a long
+step (``alpha > 0.5``), and never drops below ``mu_min``. Tassa's multiplicative schedule that lowers ``mu`` after every accepted step (and to 0 below
 ``mu_min``) let the 7-DoF reach run most iterations unregularised at ``alpha ~ 1/64``.
 """
 
@@ -105,14 +105,16 @@ class _Run:
 
         When the tests pass at a ``mu`` above ``grad_mu_max`` (a regularised step is shorter, so its
         expected reduction and gradient are smaller), the backward pass is re-run at ``grad_mu_max`` and
-        the tests are applied to that one; if they fail there, the gains at ``mu`` are restored.
+        the tests are applied to that one; if they fail there, ``mu`` and the first pass's expected
+        reduction and gradient are restored (its gains were taken before, by :meth:`take_gains`).
         """
         cfg = self.cfg
         small = self.grad_norm < cfg.grad_tol or self.expected < cfg.tol * abs(self.cost)
         if not small:
             return None
         if self.mu > cfg.grad_mu_max:
-            mu = self.mu
+            bw = self.bw
+            saved = (self.mu, bw.dV1, bw.dV2, self.grad_norm, self.expected)
             self.mu = cfg.grad_mu_max
             ok = self.backward()  # raises mu if Quu is not positive definite there
             if ok and self.mu <= cfg.grad_mu_max:
@@ -120,9 +122,7 @@ class _Run:
                 if status is not None:
                     self.take_gains()
                     return status
-            self.mu = mu
-            if not self.backward():  # pragma: no cover - it succeeded at this mu just before
-                return None
+            self.mu, bw.dV1, bw.dV2, self.grad_norm, self.expected = saved
             return None
         return self._tests()
 
