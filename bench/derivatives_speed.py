@@ -30,14 +30,13 @@ import os
 import statistics
 
 import gymnasium as gym
-import mujoco
 import numpy as np
 
 import wam_ofc_gym  # noqa: F401  (registers the envs)
 from wam_ofc_gym.analytic import PinocchioLinearizer, available
 from wam_ofc_gym.problem import make_problem
 
-from timing import emit, paired, timed  # noqa: E402  (bench/timing.py)
+from timing import emit, paired, transition_fd_floor  # noqa: E402  (bench/timing.py)
 
 N = 800
 
@@ -73,18 +72,8 @@ def bench(case: str, dyn, xs, us, rounds: int, repeat: int) -> dict:
         raise RuntimeError("the bench needs threads=1")
     n = len(us)
     lin = PinocchioLinearizer(dyn)
-    m = dyn.model
-    d = mujoco.MjData(m)
-    d.qpos[:] = xs[n // 2, : dyn.nq]
-    d.qvel[:] = xs[n // 2, dyn.nq:]
-    d.ctrl[:] = us[n // 2]
-    Aj = np.zeros((dyn.nx, dyn.nx))
-    Bj = np.zeros((dyn.nx, dyn.nu))
-    eps, centered = dyn.fd_eps, dyn.fd_centered
-
-    def bare():
-        for _ in range(n):
-            mujoco.mjd_transitionFD(m, d, eps, centered, Aj, Bj, None, None)
+    centered = dyn.fd_centered
+    bare = transition_fd_floor(dyn.model, xs[n // 2], us[n // 2], dyn.fd_eps, centered, n)
 
     med, per_round = paired({"fd": lambda: dyn.linearize(xs, us), "pinocchio": lambda: lin.linearize(xs, us),
                              "bare": bare}, rounds, repeat)

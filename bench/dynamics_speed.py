@@ -28,14 +28,13 @@ import os
 import statistics
 
 import gymnasium as gym
-import mujoco
 import numpy as np
 
 import wam_ofc_gym  # noqa: F401  (registers the envs)
 from wam_ofc_gym import dynamics as dynamics_module
 from wam_ofc_gym.problem import make_problem
 
-from timing import emit, paired, timed  # noqa: E402  (bench/timing.py)
+from timing import emit, mj_step_floor, paired, transition_fd_floor  # noqa: E402  (bench/timing.py)
 
 N = 800
 
@@ -77,20 +76,12 @@ def with_path(native: bool, fn):
 
 def bench_closed_loop(dyn, x0, us, xs, rounds: int, repeat: int) -> dict:
     """The ``rollout_closed_loop`` line (see the module docstring)."""
-    nu, nx = dyn.nu, dyn.nx
+    nu = dyn.nu
     rng = np.random.default_rng(0)
     arm = dyn.model.dof_armature / dyn.model.dof_armature.max()
     K = np.tile(np.hstack([-np.diag(40.0 * arm), -np.diag(4.0 * arm)]), (N, 1, 1))
     k = 0.1 * rng.normal(size=(N, nu))
-    m = dyn.model
-    d = mujoco.MjData(m)
-
-    def raw():
-        d.qpos[:] = x0[: dyn.nq]
-        d.qvel[:] = x0[dyn.nq:]
-        d.ctrl[:] = us[0]
-        for _ in range(N):
-            mujoco.mj_step(m, d)
+    raw = mj_step_floor(dyn.model, x0, us[0], N)
 
     def closed_loop():
         dyn.rollout_closed_loop(x0, xs, us, K, k, 0.5)
@@ -105,19 +96,8 @@ def bench_closed_loop(dyn, x0, us, xs, rounds: int, repeat: int) -> dict:
 
 def bench_linearize(dyn, x0, us, xs, rounds: int, repeat: int) -> dict:
     """The ``linearize`` line (see the module docstring)."""
-    m = dyn.model
-    d = mujoco.MjData(m)
-    d.qpos[:] = xs[N // 2, : dyn.nq]
-    d.qvel[:] = xs[N // 2, dyn.nq:]
-    d.ctrl[:] = us[N // 2]
-    Aj = np.zeros((dyn.nx, dyn.nx))
-    Bj = np.zeros((dyn.nx, dyn.nu))
-    eps, centered = dyn.fd_eps, dyn.fd_centered
-    assert not centered  # forward differences at dt = 2 ms
-
-    def bare():
-        for _ in range(N):
-            mujoco.mjd_transitionFD(m, d, eps, centered, Aj, Bj, None, None)
+    assert not dyn.fd_centered  # forward differences at dt = 2 ms
+    bare = transition_fd_floor(dyn.model, xs[N // 2], us[N // 2], dyn.fd_eps, dyn.fd_centered, N)
 
     def lin():
         dyn.linearize(xs, us)

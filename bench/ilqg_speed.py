@@ -62,9 +62,10 @@ Prints one JSON object per line (``json.dumps``: a time a solver never reaches i
   "backward_boxqp_steps", "backward_native", ["floor_native_vs_numpy_max_abs_diff", "floor_riccati_numpy_ms"],
   "native_kernels", "load_avg_1min"}`` (7-DoF center, N = 800, friction
   on, threads=1, about the converged default plan): ``problem.linearize(xs, us)`` vs bare
-  ``mujoco.mjd_transitionFD(eps=1e-6, forward)`` x N on ``problem.dynamics.model`` at the plan's states;
-  ``problem.rollout_closed_loop(x0, xs, us, K, k, 1.0)`` vs raw ``mujoco.mj_step`` x N (ctrl set per
-  step); ``Backward.run`` (after ``load(A, B, problem.quadratize(xs, us))``, at the plan's final mu, with
+  ``mujoco.mjd_transitionFD(eps=1e-6, forward)`` x N on ``problem.dynamics.model`` at the plan's middle
+  state, setting no state in between; ``problem.rollout_closed_loop(x0, xs, us, K, k, 1.0)`` vs raw
+  ``mujoco.mj_step`` x N (the first control held; the floors of ``bench/timing.py``, shared with
+  ``bench/dynamics_speed.py``); ``Backward.run`` (after ``load(A, B, problem.quadratize(xs, us))``, at the plan's final mu, with
   the box) vs a plain unconstrained Riccati recursion: ``floor_kind`` ``"native"`` (the compiled one of
   ``wam_ofc_gym/csrc/riccati.c``, when ``wam_ofc_gym.native.LIB`` has it) or ``"numpy"`` (a per-step numpy
   loop, :func:`numpy_riccati`). ``*_ratio`` = phase / floor, measured in the same paired rounds (R pairs,
@@ -90,7 +91,6 @@ for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(_var, "1")  # single-threaded on every side (before numpy is imported)
 
 import argparse  # noqa: E402
-import ctypes  # noqa: E402
 import dataclasses  # noqa: E402
 import json  # noqa: E402
 import math  # noqa: E402
@@ -103,12 +103,15 @@ import gymnasium as gym  # noqa: E402
 import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
 
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))  # bench/timing.py, also when loaded by path
+
 import wam_ofc_gym  # noqa: E402,F401  (registers the envs)
 from wam_ofc_gym import native  # noqa: E402
 from wam_ofc_gym.cost import ReachCost  # noqa: E402
 from wam_ofc_gym.ilqg import ILQGConfig, solve  # noqa: E402
-from wam_ofc_gym.ilqg.backward import Backward  # noqa: E402
+from wam_ofc_gym.ilqg.backward import Backward, native_riccati_plain  # noqa: E402
 from wam_ofc_gym.problem import make_problem, plan_reach, solve_multires  # noqa: E402
+from timing import mj_step_floor, transition_fd_floor  # noqa: E402  (bench/timing.py)
 
 ASSETS = os.path.join(os.path.dirname(wam_ofc_gym.__file__), "envs", "assets")
 INF = float("inf")
@@ -522,30 +525,13 @@ def numpy_riccati(A, B, d):
 
 
 def native_riccati():
-    """The compiled plain Riccati recursion ``wam_riccati_plain`` of ``wam_ofc_gym/csrc/riccati.c`` as
-    ``f(A, B, d) -> KK (N, nu, nx+1) = [k | K]``, or ``None`` when the native library does not have it.
-
-    C signature: ``int wam_riccati_plain(int N, int nx, int nu, const double* A, const double* B,
-    const double* lx, const double* lu, const double* lxx, const double* luu, const double* lux,
-    double* KK)`` (row-major arrays of the shapes of :class:`~wam_ofc_gym.ilqg.CostDerivatives`; returns 0,
-    1 when some Quu is not positive definite, 4 for unsupported sizes)."""
+    """The compiled plain Riccati recursion of ``wam_ofc_gym/csrc/riccati.c``,
+    :func:`wam_ofc_gym.ilqg.backward.native_riccati_plain` (``f(A, B, d) -> KK (N, nu, nx+1) = [k | K]``),
+    or ``None`` when the native library does not have it."""
     lib = native.LIB
     if lib is None or not hasattr(lib, "wam_riccati_plain"):
         return None
-    fn = lib.wam_riccati_plain
-    fn.restype = ctypes.c_int
-    fn.argtypes = [ctypes.c_int] * 3 + [ctypes.c_void_p] * 8
-
-    def riccati(A, B, d):
-        N, nx, nu = B.shape
-        arrays = [np.ascontiguousarray(x, dtype=float) for x in (A, B, d.lx, d.lu, d.lxx, d.luu, d.lux)]  # no copy
-        KK = np.empty((N, nu, nx + 1))
-        code = fn(N, nx, nu, *(x.ctypes.data for x in arrays), KK.ctypes.data)
-        if code != 0:
-            raise RuntimeError(f"wam_riccati_plain returned {code}")
-        return KK
-
-    return riccati
+    return native_riccati_plain
 
 
 def timed(fn) -> float:
@@ -556,29 +542,12 @@ def timed(fn) -> float:
 
 
 def phase_floors(problem, x0, xs, us):
-    """Callables of the two simulation floors: bare mjd_transitionFD x N and raw mj_step x N."""
-    m = problem.dynamics.model
-    d = mujoco.MjData(m)
-    nq, N = problem.dynamics.nq, len(us)
-    A = np.zeros((N, problem.nx, problem.nx))
-    B = np.zeros((N, problem.nx, problem.nu))
-
-    def fd():
-        for t in range(N):
-            d.qpos[:] = xs[t, :nq]
-            d.qvel[:] = xs[t, nq:]
-            d.ctrl[:] = us[t]
-            mujoco.mjd_transitionFD(m, d, 1e-6, False, A[t], B[t], None, None)
-
-    def step():
-        d.qpos[:] = x0[:nq]
-        d.qvel[:] = x0[nq:]
-        d.time = 0.0
-        for t in range(N):
-            d.ctrl[:] = us[t]
-            mujoco.mj_step(m, d)
-
-    return fd, step
+    """Callables of the two simulation floors (``bench/timing.py``, as ``bench/dynamics_speed.py`` uses):
+    bare mjd_transitionFD x N (forward differences, eps 1e-6, at the plan's middle state) and raw mj_step x N
+    from x0 (the first control held)."""
+    m, N = problem.dynamics.model, len(us)
+    return (transition_fd_floor(m, xs[N // 2], us[N // 2], 1e-6, False, N),
+            mj_step_floor(m, x0, us[0], N))
 
 
 def phase_setup(dof: int) -> dict:
