@@ -34,7 +34,6 @@ import dataclasses
 import hashlib
 import json
 import time
-from collections import OrderedDict
 from pathlib import Path
 
 import mujoco
@@ -46,6 +45,7 @@ from ..ilqg.noise import check_sigma
 from ..problem import InitLibrary, ReachProblem, check_multires, make_problem, solve_multires, use_multires
 from ..tasks import Target
 from .base import ObsLayout, PolicyBase
+from .plan_cache import PlanCache
 
 #: Version of the ``.npz`` file layout written by :meth:`ILQGPolicy.save`.
 FILE_FORMAT = 1
@@ -227,8 +227,7 @@ class ILQGPolicy(PolicyBase):
         self._low = u.model.actuator_ctrlrange[:, 0].copy()
         self._high = u.model.actuator_ctrlrange[:, 1].copy()
         self.nq, self.nu = int(u.model.nq), int(u.model.nu)
-        self._plans: OrderedDict = OrderedDict()
-        self._cache_size = int(cache_size)
+        self._plans = PlanCache(int(cache_size))
         self._library = library
         self._problem: ReachProblem | None = None
         self.plan: Plan | None = None
@@ -258,9 +257,9 @@ class ILQGPolicy(PolicyBase):
         if x0.shape != (2 * self.nq,) or not np.all(np.isfinite(x0)):
             raise ValueError(f"x0 must be {2 * self.nq} finite numbers (q rad, q_dot rad/s), got {x0!r}")
         key = _task_key(x0, target)
-        if key in self._plans:
-            self._plans.move_to_end(key)
-            return self._plans[key]
+        cached = self._plans.get(key)
+        if cached is not None:
+            return cached
         problem = self.problem_for(target)
         multires = use_multires(problem, x0, self.coarse_dt) if self.multires is None else self.multires
         us0 = None
@@ -297,10 +296,7 @@ class ILQGPolicy(PolicyBase):
         return plan
 
     def _store(self, key, plan: Plan) -> None:
-        self._plans[key] = plan
-        self._plans.move_to_end(key)
-        while len(self._plans) > self._cache_size:
-            self._plans.popitem(last=False)
+        self._plans.put(key, plan)
 
     def start_state(self, obs: np.ndarray, info: dict | None) -> np.ndarray:
         """(nx,) the state to plan from (``plan_from``; see the module note), rad and rad/s."""

@@ -44,6 +44,7 @@ from ..ilqg import ILQGConfig, Solution, solve
 from ..problem import ReachProblem, stiction_twin
 from ..tasks import Target
 from .base import ObsLayout, PolicyBase
+from .plan_cache import PlanCache
 from .ilqg import ILQGPolicy, _task_key
 
 
@@ -170,8 +171,7 @@ class MPCPolicy(PolicyBase):
         self.plans: list = []
         self._low, self._high = self.planner._low, self.planner._high
         self._twin = None  # the rollout model (stiction twin), built with the first problem
-        self._nominals: dict = {}
-        self._cache_size = int(cache_size)
+        self._nominals = PlanCache(int(cache_size))
         self._tails: dict = {}
         self._tails_key = None
         self.replans: list[Replan] = []
@@ -214,9 +214,7 @@ class MPCPolicy(PolicyBase):
             stats.update(refine_iterations=sol.iterations, refine_status=sol.status.name)
         stats["time"] = time.perf_counter() - t0
         nom = _Nominal(xs=xs, us=us, K=K, x0=np.array(x0, dtype=float), cost=float(cost), stats=stats)
-        if len(self._nominals) >= self._cache_size:
-            self._nominals.pop(next(iter(self._nominals)))
-        self._nominals[key] = nom
+        self._nominals.put(key, nom)
         return nom
 
     @staticmethod
