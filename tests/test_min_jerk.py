@@ -7,6 +7,7 @@ import pytest
 
 from wam_ofc_gym.dynamics import MujocoDynamics
 from wam_ofc_gym.model import Q0_4DOF, Q0_7DOF, load_model
+from wam_ofc_gym.ik import solve_ik
 from wam_ofc_gym.policies.base import Policy
 from wam_ofc_gym.policies.min_jerk import (
     CONDITIONS,
@@ -15,7 +16,6 @@ from wam_ofc_gym.policies.min_jerk import (
     gains_from_ilqg,
     inverse_dynamics,
     min_jerk,
-    solve_ik,
 )
 from wam_ofc_gym.rollout import run_episode
 from wam_ofc_gym.tasks import POSE_TARGETS, POSITION_TARGETS, Target, resolve_target
