@@ -92,6 +92,13 @@ def load_model(
     """
     spec = arm_spec(dof)
     model = mujoco.MjModel.from_xml_path(str(ASSETS / (spec.scene_xml if scene else spec.robot_xml)))
+    return configure_model(model, armature=armature, friction=friction, offscreen_size=offscreen_size)
+
+
+def configure_model(model: mujoco.MjModel, *, armature: bool = True, friction: bool = True,
+                    offscreen_size: tuple[int, int] | None = None) -> mujoco.MjModel:
+    """Apply :func:`load_model`'s options to ``model`` in place (also to a user's MJCF, the env's ``xml_file``);
+    returns it."""
     if not armature:
         model.dof_armature[:] = 0.0
     if not friction:

@@ -17,7 +17,7 @@ from dataclasses import dataclass, replace
 import gymnasium as gym
 import numpy as np
 
-from .envs.perturbation import Perturbations
+from .envs.perturbation import TRIAL_QPOS_NOISE_STD, TRIAL_QVEL_NOISE_STD, Perturbations
 from .metrics import aggregate, summarize
 from .model import FRICTION_COULOMB
 from .tasks import Target
@@ -49,7 +49,7 @@ def trial_perturbations(dof: int) -> Perturbations:
     if dof not in (4, 7):
         raise ValueError(f"dof must be 4 or 7, got {dof!r}")
     return Perturbations(
-        qpos_noise_std=0.005, qvel_noise_std=0.01,
+        qpos_noise_std=TRIAL_QPOS_NOISE_STD, qvel_noise_std=TRIAL_QVEL_NOISE_STD,
         torque_noise_std=tuple(float(v) for v in TRIAL_TORQUE_NOISE_FRACTION * FRICTION_COULOMB[:dof]),
     )
 

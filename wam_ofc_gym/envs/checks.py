@@ -44,7 +44,7 @@ class DivergenceWarning(RuntimeWarning):
 
 
 def check_env_kwargs(dof, orientation, frame_skip, horizon, armature, friction, render_mode, width, height,
-                     camera_name, default_camera_config, render_modes) -> dict:
+                     render_modes) -> dict:
     """Validate the scalar kwargs of :class:`~wam_ofc_gym.envs.reach.WamReachEnv`; returns them normalised."""
     dof = check_int(dof, "dof")
     if dof not in (4, 7):
@@ -63,10 +63,6 @@ def check_env_kwargs(dof, orientation, frame_skip, horizon, armature, friction, 
         raise ValueError(f"render_mode must be one of {list(render_modes)} or None, got {render_mode!r}")
     out["width"] = check_int(width, "width", low=1, high=MAX_RENDER_SIZE, unit="pixels")
     out["height"] = check_int(height, "height", low=1, high=MAX_RENDER_SIZE, unit="pixels")
-    if camera_name is not None and not isinstance(camera_name, str):
-        raise TypeError(f"camera_name must be a camera name (str) or None, got {type(camera_name).__name__}")
-    if default_camera_config is not None and not isinstance(default_camera_config, dict):
-        raise TypeError(f"default_camera_config must be a dict or None, got {type(default_camera_config).__name__}")
     return out
 
 
@@ -154,7 +150,9 @@ def check_action(action, low: np.ndarray, high: np.ndarray) -> np.ndarray:
             raise TypeError(f"action must be {len(low)} real numbers (joint torques, N m), got dtype {a.dtype}")
         a = a.astype(np.float64)
     if a.shape != low.shape:
-        raise ValueError(f"action must have shape {low.shape} (joint torques, N m), got {a.shape}")
+        # MujocoEnv.do_simulation's wording
+        raise ValueError(f"Action dimension mismatch. Expected {low.shape}, found {a.shape} (the action is the "
+                         f"joint torques, N m, shape {low.shape})")
     if not np.isfinite(a).all():
         raise ValueError(f"action contains NaN or inf: {a.tolist()}")
     return np.minimum(np.maximum(a, low), high)

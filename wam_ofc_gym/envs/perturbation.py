@@ -16,6 +16,12 @@ import numpy as np
 from ..config import check_array, check_float, dataclass_from_any
 from ..ilqg.noise import check_sigma
 
+#: The reproduction's trial variation of the start state (:func:`wam_ofc_gym.rollout.trial_perturbations`):
+#: std of the initial joint angles, rad, and of the initial joint speeds, rad/s. The env's
+#: ``reset_noise_scale`` s gives the default episode s times these.
+TRIAL_QPOS_NOISE_STD = 0.005
+TRIAL_QVEL_NOISE_STD = 0.01
+
 
 @dataclass(frozen=True)
 class ForcePulse:

@@ -9,10 +9,11 @@ from gymnasium import Env, spaces, utils
 from gymnasium.envs.mujoco.mujoco_env import MujocoEnv
 
 from .. import mjlog
+from ..config import check_bool
 from ..cost import CostWeights, ReachCost
-from ..model import ASSETS, arm_spec, gravity_compensation, load_model
+from ..model import ASSETS, arm_spec, configure_model, gravity_compensation, load_model
 from ..tasks import Target, resolve_target
-from . import checks, episode, stepping
+from . import checks, conventions, episode, stepping
 from .perturbation import Perturbations
 
 DEFAULT_CAMERA_CONFIG = {"distance": 2.1, "azimuth": 145.0, "elevation": -18.0, "lookat": np.array([0.2, 0.0, 0.15])}
@@ -125,7 +126,7 @@ class WamReachEnv(MujocoEnv, utils.EzPickle):
     * v0: initial version.
     """
 
-    metadata = {"render_modes": ["human", "rgb_array", "depth_array"]}
+    metadata = {"render_modes": ["human", "rgb_array", "depth_array", "rgbd_tuple"]}
 
     def __init__(
         self,
@@ -145,15 +146,26 @@ class WamReachEnv(MujocoEnv, utils.EzPickle):
         height: int = 480,
         camera_name: str | None = None,
         default_camera_config: dict | None = None,
+        xml_file: str | None = None,
+        reset_noise_scale: float = 0.0,
+        camera_id: int | None = None,
+        max_geom: int = 1000,
+        visual_options: dict | None = None,
+        body_quantities: bool = False,
     ):
         utils.EzPickle.__init__(
             self, dof, orientation, target, frame_skip, horizon, cost_weights, velocity_limits, perturbations,
-            armature, friction, q0, render_mode, width, height, camera_name, default_camera_config,
+            armature, friction, q0, render_mode, width, height, camera_name, default_camera_config, xml_file,
+            reset_noise_scale, camera_id, max_geom, visual_options, body_quantities,
         )
         k = checks.check_env_kwargs(dof, orientation, frame_skip, horizon, armature, friction, render_mode, width,
-                                    height, camera_name, default_camera_config, self.metadata["render_modes"])
+                                    height, self.metadata["render_modes"])
         dof, orientation, frame_skip, horizon, width, height = (k[n] for n in ("dof", "orientation", "frame_skip",
                                                                                 "horizon", "width", "height"))
+        rk = conventions.check_render_kwargs(camera_id, camera_name, default_camera_config, max_geom, visual_options)
+        self._xml_file = None if xml_file is None else conventions.xml_path(xml_file)
+        self._body_quantities = check_bool(body_quantities, "body_quantities")
+        conventions.check_display(render_mode)
         self.arm = arm_spec(dof)
         self._orientation = orientation
         self._armature = k["armature"]
@@ -161,21 +173,27 @@ class WamReachEnv(MujocoEnv, utils.EzPickle):
         self.horizon = horizon
         self._weights = CostWeights.from_any(cost_weights)
         vlim = checks.check_velocity_limits(velocity_limits, self.arm.velocity_limits)
-        self._default_perturbations = Perturbations.from_any(perturbations)
+        self._default_perturbations = conventions.check_reset_noise_scale(reset_noise_scale,
+                                                                          Perturbations.from_any(perturbations))
         mjlog.install()  # MuJoCo's messages become Python warnings (process-wide, see wam_ofc_gym.mjlog)
         self.metadata = dict(self.metadata, render_fps=int(np.round(1.0 / (0.002 * frame_skip))))
 
         MujocoEnv.__init__(
             self,
-            str(ASSETS / self.arm.scene_xml),
+            self._xml_file or str(ASSETS / self.arm.scene_xml),
             frame_skip,
             observation_space=None,
             render_mode=render_mode,
             width=width,
             height=height,
-            camera_name=camera_name,
-            default_camera_config=DEFAULT_CAMERA_CONFIG if default_camera_config is None else default_camera_config,
+            camera_id=rk["camera_id"],
+            camera_name=rk["camera_name"],
+            default_camera_config=DEFAULT_CAMERA_CONFIG if rk["default_camera_config"] is None
+            else rk["default_camera_config"],
+            max_geom=rk["max_geom"],
+            visual_options=rk["visual_options"],
         )
+        conventions.check_camera(self.model, rk["camera_id"], rk["camera_name"])
         m = self.model
         self._site = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, "ee")
         self._target_mocap = m.body_mocapid[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "target")]
@@ -187,6 +205,7 @@ class WamReachEnv(MujocoEnv, utils.EzPickle):
         chain = [m.body(f"link{i}").pos for i in range(1, dof + 1)] + [m.site_pos[self._site]]
         self.reach = float(sum(np.linalg.norm(p) for p in chain))
         self._q0_default = self._check_q0(self.arm.q0 if q0 is None else q0)
+        self.init_qpos, self.init_qvel = self._q0_default.copy(), np.zeros(m.nv)  # MujocoEnv's: the state at rest at q0
         self._target_spec = ("front" if orientation else "center") if target is None else target
         self._vlim = vlim
         first = self._resolve(self._target_spec, np.random.default_rng(0))  # validates the kwarg now
@@ -222,13 +241,18 @@ class WamReachEnv(MujocoEnv, utils.EzPickle):
         self._start(episode.Episode(first, pert, stds[0], checks.pulse_bodies(m, pert.force_pulses), self._q0_default,
                              self._q0_default.copy(), np.zeros(m.nv)))
         self._step_constants = stepping.StepConstants(self.cost)  # the same for every task of this env
+        if self._body_quantities:  # opt in: the default step stays MujocoEnv-free of the extra pass (docstring)
+            self.step = self._step_with_body_quantities
 
     # ------------------------------------------------------------------ set-up helpers
     def _initialize_simulation(self):
-        model = load_model(
-            self.arm.dof, scene=True, armature=self._armature, friction=self._friction,
-            offscreen_size=(self.width, self.height),
-        )
+        options = dict(armature=self._armature, friction=self._friction, offscreen_size=(self.width, self.height))
+        if self._xml_file is None:
+            model = load_model(self.arm.dof, scene=True, **options)
+        else:
+            model = conventions.load_user_model(self._xml_file)
+            conventions.check_model(model, self.arm.dof, self._xml_file)
+            configure_model(model, **options)
         return model, mujoco.MjData(model)
 
     def _set_action_space(self):
@@ -248,6 +272,7 @@ class WamReachEnv(MujocoEnv, utils.EzPickle):
             from .. import ENV_IDS
 
             checks.check_spec(value, self.arm.dof, self._orientation, ENV_IDS)
+            value = conventions.report_spec(value, self.horizon, self.frame_skip)
         self._spec = value
 
     def _check_q0(self, q0) -> np.ndarray:
@@ -417,3 +442,16 @@ class WamReachEnv(MujocoEnv, utils.EzPickle):
     #: Apply the (nu,) torque ``action`` (N m) for ``frame_skip`` plant steps; Gymnasium's 5-tuple
     #: (:func:`wam_ofc_gym.envs.stepping.step`).
     step = stepping.step
+
+    def _step_with_body_quantities(self, action):
+        """:meth:`step`, then ``mj_rnePostConstraint`` as MujocoEnv v5 does (``body_quantities=True``): ``cacc``,
+        ``cfrc_int`` and ``cfrc_ext`` of ``data`` belong to the state after the step."""
+        result = stepping.step(self, action)
+        mujoco.mj_rnePostConstraint(self.model, self.data)
+        return result
+
+    def render(self):
+        """A frame of ``render_mode`` (``rgb_array`` (H, W, 3) uint8, ``depth_array`` (H, W) float32 m,
+        ``rgbd_tuple`` both, ``human`` a window) through Gymnasium's ``MujocoRenderer``; a missing OpenGL
+        backend is a ``RuntimeError`` naming ``MUJOCO_GL`` (:func:`~wam_ofc_gym.envs.conventions.render`)."""
+        return conventions.render(self)
