@@ -77,8 +77,16 @@ class WamReachEnv(MujocoEnv, utils.EzPickle):
     ``info["diverged"]`` is False on every step of a sane episode (see Episode End).
 
     ## Starting State
-    At rest at q0 (or ``options["q0"]``), plus the initial-state noise of ``perturbations``; the arm is
-    meant to be held by gravity compensation g(q0) (``info["u_init"]``, also :meth:`gravity_compensation`).
+    At rest at q0 (or ``options["q0"]``; ``init_qpos`` = q0, ``init_qvel`` = 0), plus the initial-state noise of
+    ``perturbations`` or ``reset_noise_scale``; the arm is meant to be held by gravity compensation g(q0)
+    (``info["u_init"]``, also :meth:`gravity_compensation`). ``reset_noise_scale`` s (Gymnasium v5's name)
+    scales the reproduction's trial variation of the start state (:func:`wam_ofc_gym.rollout.trial_perturbations`):
+    Gaussian noise of std s * 0.005 rad on every joint angle and s * 0.01 rad/s on every joint speed, drawn
+    from the env's seeded generator. The default s = 0 keeps the paper's exact start (Gymnasium's v5 envs
+    default to a small noise instead; here the noiseless start is the documented task, and the trial
+    variation is the reproduction's, s = 1). ``reset_noise_scale`` together with ``perturbations`` that set
+    ``qpos_noise_std`` / ``qvel_noise_std`` is an error; a reset option ``perturbations`` replaces both for
+    that episode.
 
     ## Episode End
     ``terminated=True`` when the horizon K (in 2 ms steps) is reached: the task has a fixed duration and
@@ -102,6 +110,8 @@ class WamReachEnv(MujocoEnv, utils.EzPickle):
     bit for bit like the original.
 
     ## Arguments
+    The task:
+
     | kwarg | default | meaning |
     |---|---|---|
     | ``dof`` | 4 | 4 or 7 joints |
@@ -115,15 +125,82 @@ class WamReachEnv(MujocoEnv, utils.EzPickle):
     | ``armature`` | True | reflected rotor inertia on |
     | ``friction`` | True | plant friction (Table I) on |
     | ``q0`` | paper's | (nq,) start posture, rad |
-    | ``render_mode``, ``width``, ``height``, ``camera_name``, ``default_camera_config`` | | as Gymnasium MuJoCo |
+    | ``reset_noise_scale`` | 0.0 | initial-state noise, times the trial variation (Starting State) |
+    | ``xml_file`` | None | path of a user MJCF replacing the built-in scene (below) |
+    | ``body_quantities`` | False | ``mj_rnePostConstraint`` after each step (below) |
+
+    Rendering, as Gymnasium's MuJoCo v5 envs (``MujocoEnv`` and its ``MujocoRenderer``):
+
+    | kwarg | default | meaning |
+    |---|---|---|
+    | ``render_mode`` | None | "human", "rgb_array", "depth_array" or "rgbd_tuple" (an (rgb, depth) tuple) |
+    | ``width``, ``height`` | 480, 480 | frame size, pixels, 1..16384 (the offscreen buffer grows to it) |
+    | ``camera_id`` | None | -1 (free camera) or a camera index of the model (0: ``side``) |
+    | ``camera_name`` | None | a camera of the model ("side"); not together with ``camera_id`` |
+    | ``default_camera_config`` | azimuth 145, elevation -18, distance 2.1 m, lookat (0.2, 0, 0.15) m | ``mujoco.MjvCamera`` attributes set on the free camera |
+    | ``max_geom`` | 1000 | geoms the render scene holds, 1..1e6 |
+    | ``visual_options`` | None | ``{mujoco.mjtVisFlag: bool}`` render flags |
+
+    Unknown cameras, camera keys or flags are a ``ValueError`` naming the kwarg and the allowed values. Headless
+    rendering needs ``MUJOCO_GL=egl`` or ``osmesa``: without a backend the first ``render()`` raises a
+    ``RuntimeError`` saying so; ``render_mode="human"`` on Linux without ``DISPLAY`` / ``WAYLAND_DISPLAY`` is a
+    ``RuntimeError`` at construction (GLFW would abort the interpreter). ``gymnasium.wrappers.RecordVideo``
+    (``rgb_array``) needs ``moviepy``: the ``[video]`` extra.
+
+    ``xml_file``: an MJCF (path relative to the working directory, ``~`` expanded) that replaces the built-in
+    ``envs/assets/scene{4,7}.xml`` as the plant, e.g. with other masses or geometry. It must be the ``dof``-joint
+    task's scene: ``dof`` limited hinge joints, one ``<motor>`` per joint with a ``ctrlrange`` (the action
+    bounds), bodies ``link1..``, the site ``ee``, the mocap bodies ``target`` and ``obstacle`` (geom
+    ``obstacle``) and ``timestep="0.002"``; anything else is a ``ValueError`` naming ``xml_file`` and what is
+    missing. ``armature`` / ``friction`` apply to it as to the built-in model. It changes the plant only: the
+    ILQG policy's internal model (:mod:`wam_ofc_gym.dynamics`) stays the built-in robot.
+
+    ``body_quantities``: MujocoEnv v5 calls ``mujoco.mj_rnePostConstraint`` after its ``frame_skip`` ``mj_step``
+    calls, so that ``data.cacc``, ``data.cfrc_int`` and ``data.cfrc_ext`` (body accelerations, interaction and
+    external forces) hold values; MuJoCo computes them only on request. Nothing in this env reads them
+    (rewards, observations and info are the same either way), and the pass costs ~3 us, ~10 % of the 4-DoF
+    arm's env step at ``frame_skip=1`` (``bench/body_quantities_speed.py``: env steps/s on/off 0.86 4-DoF, 0.92
+    7-DoF, 1.00 at frame_skip 10, load ~4.4), so it is off by default; ``body_quantities=True`` calls it once
+    at the end of every step, as Reacher-v5 does. (The batched vector env does not offer it.)
 
     ``reset(options=...)`` accepts ``target``, ``q0`` and ``perturbations`` for one episode.
+
+    ## Spec
+    ``env.spec.max_episode_steps`` is ``horizon / frame_skip`` (200 for ``gym.make(id, frame_skip=4)``): the
+    number of env steps after which the env ends the episode itself (``terminated=True``). The ids are
+    registered without a ``TimeLimit``, so ``gym.make(id)`` truncates nothing; ``gym.make(env.spec)`` re-makes
+    the env with a ``TimeLimit`` of that same length, which then also sets ``truncated=True`` on the last step
+    (Gymnasium's ``TimeLimit``), and ``gym.make(id, max_episode_steps=n)`` truncates at n. ``env.spec.kwargs``
+    holds the kwargs as JSON data (arrays as lists, ``Perturbations`` / ``CostWeights`` / ``Target`` as dicts
+    or lists), so ``env.spec.to_json()`` works and ``gym.make(EnvSpec.from_json(...))`` makes the same env.
+
+    ## Gymnasium's env tests
+    Gymnasium 1.4's ``tests/envs/test_envs.py``, ``tests/envs/mujoco/test_mujoco_v5.py`` and
+    ``test_mujoco_rendering.py``, adapted to these ids in ``tests/test_gym_anchor_*.py``, pass except where they
+    cannot apply:
+
+    * ``frame_skip`` 3 (their ``test_frame_skip`` runs 1-5): it does not divide the 800-step horizon, and the
+      reward is the exact cost of whole 2 ms steps up to the horizon, so it is a ``ValueError`` listing the
+      divisors; 1, 2, 4, 5 pass.
+    * ``reset_noise_scale``'s default: theirs is > 0, ours 0 (Starting State); with 0 both start at
+      ``init_qpos`` / ``init_qvel`` exactly.
+    * the passive env checker: not applied by ``gym.make`` (Episode End); ``check_env`` passes.
+    * ``human`` rendering: needs a display, so headless it is the ``RuntimeError`` above, not a window.
+    * the float32 action space of ``MujocoEnv``: float64 here (Action Space).
+    * the x/y position and velocity ``info`` keys, survive rewards and the ``Ant``/``Humanoid`` model counts: they
+      belong to locomotion tasks; this env's ``info`` keys are listed under Rewards.
 
     ``gym.make_vec(id, num_envs, vectorization_mode="vector_entry_point")`` gives the batched
     :class:`~wam_ofc_gym.envs.vector.WamReachVectorEnv` (bit for bit ``num_envs`` of this env).
 
     ## Version History
-    * v0: initial version.
+    * v0 (issue 13, same id: rewards, observations and info are bit for bit unchanged,
+      ``tests/test_env_reference.py``): Gymnasium MuJoCo v5 kwargs ``xml_file``, ``reset_noise_scale``,
+      ``camera_id``, ``max_geom``, ``visual_options``, render mode ``rgbd_tuple``, ``body_quantities``;
+      ``spec.max_episode_steps`` = horizon / frame_skip and JSON-able spec kwargs; MujocoEnv's action-shape
+      error wording; clear errors without a display or OpenGL backend.
+    * v0 (initial): the paper's task, ``frame_skip``, ``horizon``, perturbations, ``render_mode``, ``width``,
+      ``height``, ``camera_name``, ``default_camera_config``.
     """
 
     metadata = {"render_modes": ["human", "rgb_array", "depth_array", "rgbd_tuple"]}

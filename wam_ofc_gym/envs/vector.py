@@ -64,6 +64,9 @@ class WamReachVectorEnv(VectorEnv):
     def __init__(self, num_envs: int = 1, *, num_threads: int | None = None, autoreset_mode=AutoresetMode.NEXT_STEP,
                  render_mode: str | None = None, **env_kwargs):
         self.num_envs = check_int(num_envs, "num_envs", low=1)
+        if env_kwargs.get("body_quantities"):  # the batched step has no mj_rnePostConstraint pass
+            raise ValueError("body_quantities=True is not offered by the batched vector env; use "
+                             "gym.make_vec(id, n, vectorization_mode='sync', body_quantities=True)")
         try:
             mode = AutoresetMode(autoreset_mode)
         except ValueError:
