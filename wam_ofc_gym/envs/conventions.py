@@ -63,7 +63,8 @@ def check_render_kwargs(camera_id, camera_name, default_camera_config, max_geom,
                             f"{type(visual_options).__name__}")
         n = int(mujoco.mjtVisFlag.mjNVISFLAG)
         for key, value in visual_options.items():
-            flag = int(key) if isinstance(key, (int, np.integer)) or (isinstance(key, str) and key.isdigit()) else None
+            flag = (int(key) if isinstance(key, (int, np.integer, mujoco.mjtVisFlag))
+                    or (isinstance(key, str) and key.isdigit()) else None)
             if flag is None or isinstance(key, bool) or not 0 <= flag < n:
                 raise ValueError(f"visual_options keys must be mujoco.mjtVisFlag values (0..{n - 1}), got {key!r}")
             if not isinstance(value, (bool, np.bool_, int, np.integer)):
@@ -168,7 +169,8 @@ def plain(value):
     if dataclasses.is_dataclass(value) and not isinstance(value, type):
         return {f.name: plain(getattr(value, f.name)) for f in dataclasses.fields(value)}
     if isinstance(value, dict):
-        return {(int(k) if isinstance(k, (enum.IntEnum, np.integer)) else k): plain(v) for k, v in value.items()}
+        return {(int(k) if isinstance(k, (enum.IntEnum, np.integer, mujoco.mjtVisFlag)) else k): plain(v)
+                for k, v in value.items()}
     if isinstance(value, (list, tuple)):
         return [plain(v) for v in value]
     return value
