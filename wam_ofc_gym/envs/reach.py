@@ -184,7 +184,8 @@ class WamReachEnv(MujocoEnv, utils.EzPickle):
       divisors; 1, 2, 4, 5 pass.
     * ``reset_noise_scale``'s default: theirs is > 0, ours 0 (Starting State); with 0 both start at
       ``init_qpos`` / ``init_qvel`` exactly.
-    * the passive env checker: not applied by ``gym.make`` (Episode End); ``check_env`` passes.
+    * the passive env checker: not applied by ``gym.make`` (Episode End); with ``disable_env_checker=False``
+      reset and step warn nothing, and ``check_env`` passes.
     * ``human`` rendering: needs a display, so headless it is the ``RuntimeError`` above, not a window.
     * the float32 action space of ``MujocoEnv``: float64 here (Action Space).
     * the x/y position and velocity ``info`` keys, survive rewards and the ``Ant``/``Humanoid`` model counts: they
