@@ -5,8 +5,9 @@ Sub-commands:
 * ``wam-ofc reproduce [--out results] [--quick] [--trials N] [--seed S] [--tasks wam4,wam7,wam7pose]
   [--workers N | --scheduler ADDR]``: the paper's tables, figures and claim checks
   (:func:`wam_ofc_gym.reproduce.reproduce`), serially or on Dask with the same numbers.
-* ``wam-ofc solve --env WamReach4-v0 --target center --out policy.npz [--no-multires]``: plan one reach with
-  ILQG and save the policy.
+* ``wam-ofc solve --env WamReach4-v0 --target center --out policy.npz [--no-multires] [--quiet]``: plan one
+  reach with ILQG and save the policy; one solver line per iteration (cost, step alpha, regularisation mu) on
+  stderr unless ``--quiet``.
 * ``wam-ofc readme [--check]``: regenerate the README's measured tables from ``reference/``
   (:mod:`wam_ofc_gym.report`).
 * ``wam-ofc evaluate policy.npz [--env ...] [--trials 10] [--seed 0]``: run a saved ILQG policy (or an SB3
@@ -167,6 +168,16 @@ def cmd_reproduce(a) -> int:
     return 0
 
 
+def _solve_plan(pol, obs, info, quiet: bool) -> None:
+    """``pol.reset(obs, info)`` (the ILQG solve); unless ``quiet``, with the solver's line per iteration
+    (iteration, cost, reduction, mu, step alpha, gradient, times) on stderr, so that stdout stays JSON."""
+    import contextlib
+
+    pol.verbose = not quiet
+    with contextlib.redirect_stdout(sys.stderr) if not quiet else contextlib.nullcontext():
+        pol.reset(obs, info)
+
+
 def cmd_solve(a) -> int:
     import gymnasium as gym
 
@@ -176,7 +187,7 @@ def cmd_solve(a) -> int:
     env = gym.make(a.env, frame_skip=a.frame_skip)
     pol = ILQGPolicy(env, multires=a.multires, max_iter=a.max_iter)
     obs, info = env.reset(seed=a.seed, options={"target": a.target})
-    pol.reset(obs, info)
+    _solve_plan(pol, obs, info, a.quiet)
     path = pol.save(a.out)
     _print_json({"saved": str(path), "env_id": a.env, "target": a.target, **pol.plan.stats, "cost": pol.plan.cost})
     env.close()
@@ -225,7 +236,7 @@ def cmd_evaluate(a) -> int:
         if pol.plan.target.rot is not None:
             options["target"] = {"pos": list(pol.plan.target.pos), "rot": np.asarray(pol.plan.target.rot).tolist()}
     res = run_trials(env, pol, n_trials=a.trials, seed=a.seed, options=options,
-                     perturbations=None if a.no_noise else "trial")
+                     perturbations=None if a.no_noise else "trial", progress=False if a.no_progress else "evaluate")
     _print_json({"policy": str(path), "env_id": env_id, "n_trials": a.trials, "metrics": res.aggregate()})
     env.close()
     return 0
@@ -248,14 +259,15 @@ def cmd_compare(a) -> int:
     agents = {n: _load_controller(Path(n), env, a.trust_agent) for n in names if n.endswith(".zip")}  # before the solve
     obs, info = env.reset(seed=a.seed, options={"target": a.target})
     ilqg = ILQGPolicy(env, multires=a.multires)
-    ilqg.reset(obs, info)
+    _solve_plan(ilqg, obs, info, a.no_progress)
     out = {"env_id": a.env, "target": a.target, "n_trials": a.trials, "plan": ilqg.plan.stats, "controllers": {}}
     for name in names:
         if name.endswith(".zip"):
             pol = agents[name]
         else:
             pol = controller(env, name, ilqg)
-        res = run_trials(env, pol, n_trials=a.trials, seed=a.seed, options={"target": a.target})
+        res = run_trials(env, pol, n_trials=a.trials, seed=a.seed, options={"target": a.target},
+                         progress=False if a.no_progress else name)
         out["controllers"][name] = res.aggregate()
     env.close()
     _print_json(out)
@@ -321,6 +333,9 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--frame-skip", type=_positive_int, default=1, help="plant steps per action (default 1: 500 Hz)")
     s.add_argument("--max-iter", type=_positive_int, default=500, help="ILQG iteration limit (default 500)")
     s.add_argument("--seed", type=_seed, default=0, help="reset seed of the planned episode (default 0)")
+    s.add_argument("--quiet", action="store_true",
+                   help="no per-iteration solver lines on stderr (iteration, cost, reduction, regularisation mu, "
+                        "step alpha; default: printed)")
     s.set_defaults(func=cmd_solve)
 
     e = sub.add_parser("evaluate", help="run a saved policy for N seeded trials")
@@ -331,6 +346,7 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--seed", type=_seed, default=0, help="master seed of the trials (default 0)")
     e.add_argument("--frame-skip", type=_positive_int, default=None, help="default: the file's")
     e.add_argument("--no-noise", action="store_true", help="no trial variation")
+    e.add_argument("--no-progress", action="store_true", help="no progress bar over the trials (stderr)")
     e.add_argument("--trust-agent", **trust)
     e.set_defaults(func=cmd_evaluate)
 
@@ -346,6 +362,9 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("--multires", action=argparse.BooleanOptionalAction, default=None,
                    help="coarse-to-fine solve (default: automatic, as ILQGPolicy)")
     c.add_argument("--out", default=None, help="also write the JSON here")
+    c.add_argument("--no-progress", action="store_true",
+                   help="no solver lines and progress bars on stderr (default: the ILQG solve's line per iteration, "
+                        "a bar per controller)")
     c.add_argument("--trust-agent", **trust)
     c.set_defaults(func=cmd_compare)
     from .cli_cluster import add_cluster_commands, where_args

@@ -11,7 +11,7 @@ used by :func:`run_trials` unless told otherwise.
 
 from __future__ import annotations
 
-from collections.abc import Callable
+import sys
 from dataclasses import dataclass, replace
 
 import gymnasium as gym
@@ -196,6 +196,7 @@ def run_trials(
     *,
     options: dict | None = None,
     env_kwargs: dict | None = None,
+    progress: bool | str = False,
 ) -> TrialResults:
     """Run ``n_trials`` seeded episodes of one controller on one task (the paper's 10 trials).
 
@@ -213,6 +214,7 @@ def run_trials(
             kept unless ``perturbations`` sets one of its own).
         options: further reset options (``target``, ``q0``, ``perturbations``).
         env_kwargs: kwargs for ``gym.make`` when ``env`` is an id.
+        progress: a tqdm bar over the trials on stderr (a string: its label); off by default.
 
     Returns:
         :class:`TrialResults` (trajectories, per-trial metrics, seeds; ``.aggregate()`` for mean +- std).
@@ -244,7 +246,14 @@ def run_trials(
             )
         opts["perturbations"] = base
         seeds = trial_seeds(seed, n_trials)
-        trajs = [run_episode(env, policy, seed=s, options=opts) for s in seeds]
+        if progress:
+            from tqdm.auto import tqdm
+
+            seeds_iter = tqdm(seeds, desc=progress if isinstance(progress, str) else "trials", unit="trial",
+                              file=sys.stderr)
+        else:
+            seeds_iter = seeds
+        trajs = [run_episode(env, policy, seed=s, options=opts) for s in seeds_iter]
         return TrialResults(trajectories=trajs, metrics=[summarize(t) for t in trajs], seeds=seeds)
     finally:
         if own:
