@@ -77,10 +77,10 @@ def test_env_determinism_rollout(env_id, kwargs):
     env_2.close()
 
 
-@pytest.mark.parametrize("env_id", IDS)
-def test_pickle_env(env_id):
+@pytest.mark.parametrize("env_id,kwargs", [(i, NOISY) for i in IDS] + [("WamReach4-v0", {"body_quantities": True})])
+def test_pickle_env(env_id, kwargs):
     """A pickled env resets and steps as the original."""
-    env = gym.make(env_id, **NOISY)
+    env = gym.make(env_id, **kwargs)
     action = env.action_space.sample()
     env_reset = env.reset(seed=123)
     env_step = env.step(action)
@@ -91,5 +91,7 @@ def test_pickle_env(env_id):
     more = pickle.loads(pickle.dumps(env))
     a2 = np.asarray(action) * 0.5
     assert data_equivalence(more.step(a2), env.step(a2), exact=True)
+    for e in (copy, more):  # each copy steps itself (a bound step of another instance would not)
+        assert e.unwrapped.step.__self__ is e.unwrapped if kwargs.get("body_quantities") else "step" not in vars(e.unwrapped)
     env.close()
     copy.close()

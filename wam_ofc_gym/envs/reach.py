@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import types
 
 import mujoco
 import numpy as np
@@ -319,8 +320,7 @@ class WamReachEnv(MujocoEnv, utils.EzPickle):
         self._start(episode.Episode(first, pert, stds[0], checks.pulse_bodies(m, pert.force_pulses), self._q0_default,
                              self._q0_default.copy(), np.zeros(m.nv)))
         self._step_constants = stepping.StepConstants(self.cost)  # the same for every task of this env
-        if self._body_quantities:  # opt in: the default step stays MujocoEnv-free of the extra pass (docstring)
-            self.step = self._step_with_body_quantities
+        self._bind_step()
 
     # ------------------------------------------------------------------ set-up helpers
     def _initialize_simulation(self):
@@ -472,6 +472,7 @@ class WamReachEnv(MujocoEnv, utils.EzPickle):
         state = dict(state)
         ep = state.pop("_wam_episode", None)
         utils.EzPickle.__setstate__(self, state)
+        self._bind_step()  # EzPickle copied the new instance's __dict__, whose bound step belongs to that instance
         if ep is not None:
             episode.restore_episode(self, ep)
 
@@ -520,6 +521,14 @@ class WamReachEnv(MujocoEnv, utils.EzPickle):
     #: Apply the (nu,) torque ``action`` (N m) for ``frame_skip`` plant steps; Gymnasium's 5-tuple
     #: (:func:`wam_ofc_gym.envs.stepping.step`).
     step = stepping.step
+
+    def _bind_step(self) -> None:
+        """``body_quantities=True``: this instance's ``step`` also runs ``mj_rnePostConstraint``; otherwise the
+        class's lean step, with no extra call per step (the opt-in costs nothing when off)."""
+        if self._body_quantities:
+            self.step = types.MethodType(WamReachEnv._step_with_body_quantities, self)
+        else:
+            self.__dict__.pop("step", None)
 
     def _step_with_body_quantities(self, action):
         """:meth:`step`, then ``mj_rnePostConstraint`` as MujocoEnv v5 does (``body_quantities=True``): ``cacc``,
