@@ -51,6 +51,14 @@ def test_metadata_render_modes():
     assert env.metadata["render_modes"] == ["human", "rgb_array", "depth_array", "rgbd_tuple"]
 
 
+def test_render_without_a_render_mode_warns_and_returns_none():
+    env = gym.make("WamReach4-v0").unwrapped
+    env.reset(seed=0)
+    with pytest.warns(UserWarning, match="without a render_mode"):
+        assert env.render() is None
+    assert env.mujoco_renderer._viewers == {}
+
+
 def test_custom_dimensions():
     env = make("rgb_array", width=12, height=40)
     img = env.render()

@@ -195,10 +195,17 @@ def check_display(render_mode) -> None:
 
 def render(env):
     """``env.render()`` through Gymnasium's ``MujocoRenderer``; the first frame of a mode that cannot get an
-    OpenGL context raises a ``RuntimeError`` saying which ``MUJOCO_GL`` to set."""
+    OpenGL context raises a ``RuntimeError`` saying which ``MUJOCO_GL`` to set. Without a ``render_mode``: a
+    warning and ``None``."""
     renderer, mode = env.mujoco_renderer, env.render_mode
-    if mode is None or mode in renderer._viewers:
-        return renderer.render(mode) if mode is not None else None
+    if mode is None:  # as Gymnasium's classic-control envs
+        from gymnasium import logger
+
+        logger.warn("render() was called without a render_mode: make the env with render_mode='rgb_array' (or "
+                    "'depth_array', 'rgbd_tuple', 'human'); nothing rendered")
+        return None
+    if mode in renderer._viewers:
+        return renderer.render(mode)
     try:
         return renderer.render(mode)
     except Exception as e:  # noqa: BLE001 -- GLFW, EGL, OSMesa and MuJoCo each raise their own type

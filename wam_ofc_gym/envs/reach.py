@@ -189,8 +189,10 @@ class WamReachEnv(MujocoEnv, utils.EzPickle):
       reset and step warn nothing, and ``check_env`` passes.
     * ``human`` rendering: needs a display, so headless it is the ``RuntimeError`` above, not a window.
     * the float32 action space of ``MujocoEnv``: float64 here (Action Space).
-    * the x/y position and velocity ``info`` keys, survive rewards and the ``Ant``/``Humanoid`` model counts: they
-      belong to locomotion tasks; this env's ``info`` keys are listed under Rewards.
+    * the x/y position and velocity ``info`` keys, survive rewards, the centre-of-mass and pendulum-height checks
+      and the ``Ant``/``Humanoid`` model counts: they belong to locomotion tasks (this env's ``info`` keys are
+      listed under Rewards; its own model counts and ``info`` are tested instead); the v4/v5 comparisons: there
+      is one version; ``add_marker`` and ``OffScreenViewer`` on a bare model test Gymnasium's renderer, not the env.
 
     ``gym.make_vec(id, num_envs, vectorization_mode="vector_entry_point")`` gives the batched
     :class:`~wam_ofc_gym.envs.vector.WamReachVectorEnv` (bit for bit ``num_envs`` of this env).
