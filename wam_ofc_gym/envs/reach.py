@@ -159,10 +159,11 @@ class WamReachEnv(MujocoEnv, utils.EzPickle):
     ``body_quantities``: MujocoEnv v5 calls ``mujoco.mj_rnePostConstraint`` after its ``frame_skip`` ``mj_step``
     calls, so that ``data.cacc``, ``data.cfrc_int`` and ``data.cfrc_ext`` (body accelerations, interaction and
     external forces) hold values; MuJoCo computes them only on request. Nothing in this env reads them
-    (rewards, observations and info are the same either way), and the pass costs ~3 us, ~10 % of the 4-DoF
-    arm's env step at ``frame_skip=1`` (``bench/body_quantities_speed.py``: env steps/s on/off 0.86 4-DoF, 0.92
-    7-DoF, 1.00 at frame_skip 10, load ~4.4), so it is off by default; ``body_quantities=True`` calls it once
-    at the end of every step, as Reacher-v5 does. (The batched vector env does not offer it.)
+    (rewards, observations and info are the same either way), and the pass costs 2-4 us, about a tenth of an
+    ``mj_step`` of the arm, 5-15 % of the env's step at ``frame_skip=1`` (``bench/body_quantities_speed.py``, two
+    runs at load 4-14 on 2 cores: env steps/s on / off 0.86 and 0.95 for 4-DoF, 0.92 and 0.85 for 7-DoF), so it is
+    off by default; ``body_quantities=True`` calls it once at the end of every env step (after the
+    ``frame_skip`` plant steps), as MujocoEnv v5 / Reacher-v5 do. (The batched vector env refuses it.)
 
     ``reset(options=...)`` accepts ``target``, ``q0`` and ``perturbations`` for one episode.
 
