@@ -536,12 +536,13 @@ class WamReachEnv(MujocoEnv, utils.EzPickle):
     def _step_with_body_quantities(self, action):
         """:meth:`step`, then ``mj_rnePostConstraint`` as MujocoEnv v5 does (``body_quantities=True``): ``cacc``,
         ``cfrc_int`` and ``cfrc_ext`` of ``data`` belong to the state after the step."""
-        result = stepping.step(self, action)
+        result = WamReachEnv.step(self, action)  # the class's step, whatever implements it
         mujoco.mj_rnePostConstraint(self.model, self.data)
         return result
 
     def render(self):
-        """A frame of ``render_mode`` (``rgb_array`` (H, W, 3) uint8, ``depth_array`` (H, W) float32 m,
-        ``rgbd_tuple`` both, ``human`` a window) through Gymnasium's ``MujocoRenderer``; a missing OpenGL
+        """A frame of ``render_mode`` (``rgb_array`` (H, W, 3) uint8, ``depth_array`` (H, W) float32 OpenGL depth
+        buffer values in [0, 1] (non-linear in distance, as Gymnasium returns them), ``rgbd_tuple`` both,
+        ``human`` a window) through Gymnasium's ``MujocoRenderer``; a missing OpenGL
         backend is a ``RuntimeError`` naming ``MUJOCO_GL`` (:func:`~wam_ofc_gym.envs.conventions.render`)."""
         return conventions.render(self)
