@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import types
 
 import mujoco
 import numpy as np
@@ -9,10 +10,11 @@ from gymnasium import Env, spaces, utils
 from gymnasium.envs.mujoco.mujoco_env import MujocoEnv
 
 from .. import mjlog
+from ..config import check_bool
 from ..cost import CostWeights, ReachCost
-from ..model import ASSETS, arm_spec, gravity_compensation, load_model
+from ..model import ASSETS, arm_spec, configure_model, gravity_compensation, load_model
 from ..tasks import Target, resolve_target
-from . import checks, episode, stepping
+from . import checks, conventions, episode, stepping
 from .perturbation import Perturbations
 
 DEFAULT_CAMERA_CONFIG = {"distance": 2.1, "azimuth": 145.0, "elevation": -18.0, "lookat": np.array([0.2, 0.0, 0.15])}
@@ -76,8 +78,16 @@ class WamReachEnv(MujocoEnv, utils.EzPickle):
     ``info["diverged"]`` is False on every step of a sane episode (see Episode End).
 
     ## Starting State
-    At rest at q0 (or ``options["q0"]``), plus the initial-state noise of ``perturbations``; the arm is
-    meant to be held by gravity compensation g(q0) (``info["u_init"]``, also :meth:`gravity_compensation`).
+    At rest at q0 (or ``options["q0"]``; ``init_qpos`` = q0, ``init_qvel`` = 0), plus the initial-state noise of
+    ``perturbations`` or ``reset_noise_scale``; the arm is meant to be held by gravity compensation g(q0)
+    (``info["u_init"]``, also :meth:`gravity_compensation`). ``reset_noise_scale`` s (Gymnasium v5's name)
+    scales the reproduction's trial variation of the start state (:func:`wam_ofc_gym.rollout.trial_perturbations`):
+    Gaussian noise of std s * 0.005 rad on every joint angle and s * 0.01 rad/s on every joint speed, drawn
+    from the env's seeded generator. The default s = 0 keeps the paper's exact start (Gymnasium's v5 envs
+    default to a small noise instead; here the noiseless start is the documented task, and the trial
+    variation is the reproduction's, s = 1). ``reset_noise_scale`` together with ``perturbations`` that set
+    ``qpos_noise_std`` / ``qvel_noise_std`` is an error; a reset option ``perturbations`` replaces both for
+    that episode.
 
     ## Episode End
     ``terminated=True`` when the horizon K (in 2 ms steps) is reached: the task has a fixed duration and
@@ -101,6 +111,8 @@ class WamReachEnv(MujocoEnv, utils.EzPickle):
     bit for bit like the original.
 
     ## Arguments
+    The task:
+
     | kwarg | default | meaning |
     |---|---|---|
     | ``dof`` | 4 | 4 or 7 joints |
@@ -114,18 +126,89 @@ class WamReachEnv(MujocoEnv, utils.EzPickle):
     | ``armature`` | True | reflected rotor inertia on |
     | ``friction`` | True | plant friction (Table I) on |
     | ``q0`` | paper's | (nq,) start posture, rad |
-    | ``render_mode``, ``width``, ``height``, ``camera_name``, ``default_camera_config`` | | as Gymnasium MuJoCo |
+    | ``reset_noise_scale`` | 0.0 | initial-state noise, times the trial variation (Starting State) |
+    | ``xml_file`` | None | path of a user MJCF replacing the built-in scene (below) |
+    | ``body_quantities`` | False | ``mj_rnePostConstraint`` after each step (below) |
+
+    Rendering, as Gymnasium's MuJoCo v5 envs (``MujocoEnv`` and its ``MujocoRenderer``):
+
+    | kwarg | default | meaning |
+    |---|---|---|
+    | ``render_mode`` | None | "human", "rgb_array", "depth_array" or "rgbd_tuple" (an (rgb, depth) tuple) |
+    | ``width``, ``height`` | 480, 480 | frame size, pixels, 1..16384 (the offscreen buffer grows to it) |
+    | ``camera_id`` | None | -1 (free camera) or a camera index of the model (0: ``side``) |
+    | ``camera_name`` | None | a camera of the model ("side"); not together with ``camera_id`` |
+    | ``default_camera_config`` | azimuth 145, elevation -18, distance 2.1 m, lookat (0.2, 0, 0.15) m | ``mujoco.MjvCamera`` attributes set on the free camera |
+    | ``max_geom`` | 1000 | geoms the render scene holds, 1..1e6 |
+    | ``visual_options`` | None | ``{mujoco.mjtVisFlag: bool}`` render flags |
+
+    Unknown cameras, camera keys or flags are a ``ValueError`` naming the kwarg and the allowed values. Headless
+    rendering needs ``MUJOCO_GL=egl`` or ``osmesa``: without a backend the first ``render()`` raises a
+    ``RuntimeError`` saying so; ``render_mode="human"`` on Linux without ``DISPLAY`` / ``WAYLAND_DISPLAY`` is a
+    ``RuntimeError`` at construction (GLFW would abort the interpreter). ``gymnasium.wrappers.RecordVideo``
+    (``rgb_array``) needs ``moviepy``: the ``[video]`` extra.
+
+    ``xml_file``: an MJCF (path relative to the working directory, ``~`` expanded) that replaces the built-in
+    ``envs/assets/scene{4,7}.xml`` as the plant, e.g. with other masses or geometry. It must be the ``dof``-joint
+    task's scene: ``dof`` limited hinge joints, one ``<motor>`` per joint with a ``ctrlrange`` (the action
+    bounds), bodies ``link1..``, the site ``ee``, the mocap bodies ``target`` and ``obstacle`` (geom
+    ``obstacle``) and ``timestep="0.002"``; anything else is a ``ValueError`` naming ``xml_file`` and what is
+    missing. ``armature`` / ``friction`` apply to it as to the built-in model. It changes the plant only: the
+    ILQG policy's internal model (:mod:`wam_ofc_gym.dynamics`) stays the built-in robot.
+
+    ``body_quantities``: MujocoEnv v5 calls ``mujoco.mj_rnePostConstraint`` after its ``frame_skip`` ``mj_step``
+    calls, so that ``data.cacc``, ``data.cfrc_int`` and ``data.cfrc_ext`` (body accelerations, interaction and
+    external forces) hold values; MuJoCo computes them only on request. Nothing in this env reads them
+    (rewards, observations and info are the same either way), and the pass costs 2-4 us, about a tenth of an
+    ``mj_step`` of the arm, 5-15 % of the env's step at ``frame_skip=1`` (``bench/body_quantities_speed.py``, two
+    runs at load 4-14 on 2 cores: env steps/s on / off 0.86 and 0.95 for 4-DoF, 0.92 and 0.85 for 7-DoF), so it is
+    off by default; ``body_quantities=True`` calls it once at the end of every env step (after the
+    ``frame_skip`` plant steps), as MujocoEnv v5 / Reacher-v5 do. (The batched vector env refuses it.)
 
     ``reset(options=...)`` accepts ``target``, ``q0`` and ``perturbations`` for one episode.
+
+    ## Spec
+    ``env.spec.max_episode_steps`` is ``horizon / frame_skip`` (200 for ``gym.make(id, frame_skip=4)``): the
+    number of env steps after which the env ends the episode itself (``terminated=True``). The ids are
+    registered without a ``TimeLimit``, so ``gym.make(id)`` truncates nothing; ``gym.make(env.spec)`` re-makes
+    the env with a ``TimeLimit`` of that same length, which then also sets ``truncated=True`` on the last step
+    (Gymnasium's ``TimeLimit``), and ``gym.make(id, max_episode_steps=n)`` truncates at n. ``env.spec.kwargs``
+    holds the kwargs as JSON data (arrays as lists, ``Perturbations`` / ``CostWeights`` / ``Target`` as dicts
+    or lists), so ``env.spec.to_json()`` works and ``gym.make(EnvSpec.from_json(...))`` makes the same env.
+
+    ## Gymnasium's env tests
+    Gymnasium 1.4's ``tests/envs/test_envs.py``, ``tests/envs/mujoco/test_mujoco_v5.py`` and
+    ``test_mujoco_rendering.py``, adapted to these ids in ``tests/test_gym_anchor_*.py``, pass except where they
+    cannot apply:
+
+    * ``frame_skip`` 3 (their ``test_frame_skip`` runs 1-5): it does not divide the 800-step horizon, and the
+      reward is the exact cost of whole 2 ms steps up to the horizon, so it is a ``ValueError`` listing the
+      divisors; 1, 2, 4, 5 pass.
+    * ``reset_noise_scale``'s default: theirs is > 0, ours 0 (Starting State); with 0 both start at
+      ``init_qpos`` / ``init_qvel`` exactly.
+    * the passive env checker: not applied by ``gym.make`` (Episode End); with ``disable_env_checker=False``
+      reset and step warn nothing, and ``check_env`` passes.
+    * ``human`` rendering: needs a display, so headless it is the ``RuntimeError`` above, not a window.
+    * the float32 action space of ``MujocoEnv``: float64 here (Action Space).
+    * the x/y position and velocity ``info`` keys, survive rewards, the centre-of-mass and pendulum-height checks
+      and the ``Ant``/``Humanoid`` model counts: they belong to locomotion tasks (this env's ``info`` keys are
+      listed under Rewards; its own model counts and ``info`` are tested instead); the v4/v5 comparisons: there
+      is one version; ``add_marker`` and ``OffScreenViewer`` on a bare model test Gymnasium's renderer, not the env.
 
     ``gym.make_vec(id, num_envs, vectorization_mode="vector_entry_point")`` gives the batched
     :class:`~wam_ofc_gym.envs.vector.WamReachVectorEnv` (bit for bit ``num_envs`` of this env).
 
     ## Version History
-    * v0: initial version.
+    * v0 (issue 13, same id: rewards, observations and info are bit for bit unchanged,
+      ``tests/test_env_reference.py``): Gymnasium MuJoCo v5 kwargs ``xml_file``, ``reset_noise_scale``,
+      ``camera_id``, ``max_geom``, ``visual_options``, render mode ``rgbd_tuple``, ``body_quantities``;
+      ``spec.max_episode_steps`` = horizon / frame_skip and JSON-able spec kwargs; MujocoEnv's action-shape
+      error wording; clear errors without a display or OpenGL backend.
+    * v0 (initial): the paper's task, ``frame_skip``, ``horizon``, perturbations, ``render_mode``, ``width``,
+      ``height``, ``camera_name``, ``default_camera_config``.
     """
 
-    metadata = {"render_modes": ["human", "rgb_array", "depth_array"]}
+    metadata = {"render_modes": ["human", "rgb_array", "depth_array", "rgbd_tuple"]}
 
     def __init__(
         self,
@@ -145,15 +228,26 @@ class WamReachEnv(MujocoEnv, utils.EzPickle):
         height: int = 480,
         camera_name: str | None = None,
         default_camera_config: dict | None = None,
+        xml_file: str | None = None,
+        reset_noise_scale: float = 0.0,
+        camera_id: int | None = None,
+        max_geom: int = 1000,
+        visual_options: dict | None = None,
+        body_quantities: bool = False,
     ):
         utils.EzPickle.__init__(
             self, dof, orientation, target, frame_skip, horizon, cost_weights, velocity_limits, perturbations,
-            armature, friction, q0, render_mode, width, height, camera_name, default_camera_config,
+            armature, friction, q0, render_mode, width, height, camera_name, default_camera_config, xml_file,
+            reset_noise_scale, camera_id, max_geom, visual_options, body_quantities,
         )
         k = checks.check_env_kwargs(dof, orientation, frame_skip, horizon, armature, friction, render_mode, width,
-                                    height, camera_name, default_camera_config, self.metadata["render_modes"])
+                                    height, self.metadata["render_modes"])
         dof, orientation, frame_skip, horizon, width, height = (k[n] for n in ("dof", "orientation", "frame_skip",
                                                                                 "horizon", "width", "height"))
+        rk = conventions.check_render_kwargs(camera_id, camera_name, default_camera_config, max_geom, visual_options)
+        self._xml_file = None if xml_file is None else conventions.xml_path(xml_file)
+        self._body_quantities = check_bool(body_quantities, "body_quantities")
+        conventions.check_display(render_mode)
         self.arm = arm_spec(dof)
         self._orientation = orientation
         self._armature = k["armature"]
@@ -161,21 +255,27 @@ class WamReachEnv(MujocoEnv, utils.EzPickle):
         self.horizon = horizon
         self._weights = CostWeights.from_any(cost_weights)
         vlim = checks.check_velocity_limits(velocity_limits, self.arm.velocity_limits)
-        self._default_perturbations = Perturbations.from_any(perturbations)
+        self._default_perturbations = conventions.check_reset_noise_scale(reset_noise_scale,
+                                                                          Perturbations.from_any(perturbations))
         mjlog.install()  # MuJoCo's messages become Python warnings (process-wide, see wam_ofc_gym.mjlog)
         self.metadata = dict(self.metadata, render_fps=int(np.round(1.0 / (0.002 * frame_skip))))
 
         MujocoEnv.__init__(
             self,
-            str(ASSETS / self.arm.scene_xml),
+            self._xml_file or str(ASSETS / self.arm.scene_xml),
             frame_skip,
             observation_space=None,
             render_mode=render_mode,
             width=width,
             height=height,
-            camera_name=camera_name,
-            default_camera_config=DEFAULT_CAMERA_CONFIG if default_camera_config is None else default_camera_config,
+            camera_id=rk["camera_id"],
+            camera_name=rk["camera_name"],
+            default_camera_config=DEFAULT_CAMERA_CONFIG if rk["default_camera_config"] is None
+            else rk["default_camera_config"],
+            max_geom=rk["max_geom"],
+            visual_options=rk["visual_options"],
         )
+        conventions.check_camera(self.model, rk["camera_id"], rk["camera_name"])
         m = self.model
         self._site = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, "ee")
         self._target_mocap = m.body_mocapid[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "target")]
@@ -187,6 +287,7 @@ class WamReachEnv(MujocoEnv, utils.EzPickle):
         chain = [m.body(f"link{i}").pos for i in range(1, dof + 1)] + [m.site_pos[self._site]]
         self.reach = float(sum(np.linalg.norm(p) for p in chain))
         self._q0_default = self._check_q0(self.arm.q0 if q0 is None else q0)
+        self.init_qpos, self.init_qvel = self._q0_default.copy(), np.zeros(m.nv)  # MujocoEnv's: the state at rest at q0
         self._target_spec = ("front" if orientation else "center") if target is None else target
         self._vlim = vlim
         first = self._resolve(self._target_spec, np.random.default_rng(0))  # validates the kwarg now
@@ -222,13 +323,17 @@ class WamReachEnv(MujocoEnv, utils.EzPickle):
         self._start(episode.Episode(first, pert, stds[0], checks.pulse_bodies(m, pert.force_pulses), self._q0_default,
                              self._q0_default.copy(), np.zeros(m.nv)))
         self._step_constants = stepping.StepConstants(self.cost)  # the same for every task of this env
+        self._bind_step()
 
     # ------------------------------------------------------------------ set-up helpers
     def _initialize_simulation(self):
-        model = load_model(
-            self.arm.dof, scene=True, armature=self._armature, friction=self._friction,
-            offscreen_size=(self.width, self.height),
-        )
+        options = dict(armature=self._armature, friction=self._friction, offscreen_size=(self.width, self.height))
+        if self._xml_file is None:
+            model = load_model(self.arm.dof, scene=True, **options)
+        else:
+            model = conventions.load_user_model(self._xml_file)
+            conventions.check_model(model, self.arm.dof, self._xml_file)
+            configure_model(model, **options)
         return model, mujoco.MjData(model)
 
     def _set_action_space(self):
@@ -248,6 +353,7 @@ class WamReachEnv(MujocoEnv, utils.EzPickle):
             from .. import ENV_IDS
 
             checks.check_spec(value, self.arm.dof, self._orientation, ENV_IDS)
+            value = conventions.report_spec(value, self.horizon, self.frame_skip)
         self._spec = value
 
     def _check_q0(self, q0) -> np.ndarray:
@@ -369,6 +475,7 @@ class WamReachEnv(MujocoEnv, utils.EzPickle):
         state = dict(state)
         ep = state.pop("_wam_episode", None)
         utils.EzPickle.__setstate__(self, state)
+        self._bind_step()  # EzPickle copied the new instance's __dict__, whose bound step belongs to that instance
         if ep is not None:
             episode.restore_episode(self, ep)
 
@@ -417,3 +524,25 @@ class WamReachEnv(MujocoEnv, utils.EzPickle):
     #: Apply the (nu,) torque ``action`` (N m) for ``frame_skip`` plant steps; Gymnasium's 5-tuple
     #: (:func:`wam_ofc_gym.envs.stepping.step`).
     step = stepping.step
+
+    def _bind_step(self) -> None:
+        """``body_quantities=True``: this instance's ``step`` also runs ``mj_rnePostConstraint``; otherwise the
+        class's lean step, with no extra call per step (the opt-in costs nothing when off)."""
+        if self._body_quantities:
+            self.step = types.MethodType(WamReachEnv._step_with_body_quantities, self)
+        else:
+            self.__dict__.pop("step", None)
+
+    def _step_with_body_quantities(self, action):
+        """:meth:`step`, then ``mj_rnePostConstraint`` as MujocoEnv v5 does (``body_quantities=True``): ``cacc``,
+        ``cfrc_int`` and ``cfrc_ext`` of ``data`` belong to the state after the step."""
+        result = WamReachEnv.step(self, action)  # the class's step, whatever implements it
+        mujoco.mj_rnePostConstraint(self.model, self.data)
+        return result
+
+    def render(self):
+        """A frame of ``render_mode`` (``rgb_array`` (H, W, 3) uint8, ``depth_array`` (H, W) float32 OpenGL depth
+        buffer values in [0, 1] (non-linear in distance, as Gymnasium returns them), ``rgbd_tuple`` both,
+        ``human`` a window) through Gymnasium's ``MujocoRenderer``; a missing OpenGL
+        backend is a ``RuntimeError`` naming ``MUJOCO_GL`` (:func:`~wam_ofc_gym.envs.conventions.render`)."""
+        return conventions.render(self)
