@@ -155,7 +155,8 @@ def test_no_opengl_backend_configured_is_a_clear_error_or_renders():
 
 def test_record_video_writes_an_mp4_headless(tmp_path):
     """gymnasium.wrappers.RecordVideo on an rgb_array env (needs the [video] extra: moviepy)."""
-    pytest.importorskip("moviepy")
+    if os.environ.get("CI", "").lower() != "true":  # CI installs the [video] extra: there it must run
+        pytest.importorskip("moviepy")
     import imageio.v3 as iio
 
     env = gym.make("WamReach4-v0", render_mode="rgb_array", width=64, height=48, frame_skip=40)
