@@ -20,7 +20,7 @@ import numpy as np
 
 from .. import mjlog
 from ..tasks import ypr_error
-from . import checks
+from . import checks, native_step
 
 
 #: ``mj_getState`` signature of x = (q, q_dot).
@@ -76,6 +76,9 @@ def step(env, action):
     previous = getattr(local, "sink", None)
     local.sink = env._mj_messages
     try:
+        ns = native_step.for_env(env)
+        if ns is not None:  # the compiled step (csrc/envstep.c), same numbers
+            return native_step.step(env, ns, action)
         return _step(env, action)
     finally:
         local.sink = previous
