@@ -76,3 +76,23 @@ def test_compiled_step_follows_a_new_task_and_episode():
             native_step.ENABLED = native_step.available()
     assert out[True] == out[False]
     assert len({r[3] for r in out[True]}) == 2  # left, right, left: the distances differ
+
+
+@pytest.mark.parametrize("env_id, kwargs", [("WamReach4-v0", {"frame_skip": 10, "target": "random"}),
+                                            ("WamReach7Pose-v0", {"frame_skip": 20})])
+def test_vector_env_numpy_path_bitwise_equals_single_envs(env_id, kwargs, monkeypatch):
+    """WAM_OFC_NATIVE=0's vector step (numpy over the arms) against SyncVectorEnv of Python-stepped envs."""
+    from test_vector_env import run_pair
+
+    monkeypatch.setattr(native_step, "ENABLED", False)
+    assert run_pair(env_id, kwargs, 3, 90, seed=4) >= 3
+
+
+@needs_native
+def test_vector_env_takes_the_compiled_step():
+    vec = gym.make_vec("WamReach4-v0", num_envs=2, vectorization_mode="vector_entry_point")
+    vec.reset(seed=0)
+    io = vec.unwrapped._native.io
+    vec.step(np.zeros((2, 4)))
+    assert io[:, 0].tolist() == [1.0, 1.0]  # the kernel's step counters
+    vec.close()

@@ -27,7 +27,7 @@ from gymnasium.vector.utils import batch_space
 
 from .. import mjlog
 from ..config import check_int
-from . import checks, episode, stepping
+from . import checks, episode, native_step, stepping, vector_native
 from .reach import WamReachEnv
 
 _W = checks.BAD_WARNINGS
@@ -100,6 +100,8 @@ class WamReachVectorEnv(VectorEnv):
         for i in range(n):
             self._obs[i] = self.envs[i]._obs_buffer
             self._plain[i] = self._is_plain(self.envs[i])
+        # the compiled step of the plain arms (csrc/envstep.c), or the numpy one of _step_fast
+        self._native = vector_native.NativeBatch(self) if native_step.ENABLED else None
 
     @staticmethod
     def _is_plain(env) -> bool:
@@ -167,6 +169,8 @@ class WamReachVectorEnv(VectorEnv):
         self._obs[i] = obs
         self._plain[i] = self._is_plain(env)
         self._slots[i] = self._slot(i)
+        if self._native is not None:
+            self._native.episode(i, env)
         self._add_info(infos, info, i)
 
     # ------------------------------------------------------------------ step
@@ -228,7 +232,9 @@ class WamReachVectorEnv(VectorEnv):
         terms = np.zeros(n, dtype=bool)
         resetting = self._autoreset.copy()
         fast = np.flatnonzero(self._plain & ~resetting)
-        if len(fast):
+        if len(fast) and self._native is not None:
+            self._native.step(self, fast, u_all, rewards, terms, infos)
+        elif len(fast):
             self._step_fast(fast, u_all, rewards, terms, infos)
         for i in np.flatnonzero(~self._plain & ~resetting).tolist():
             self._obs[i], rewards[i], terms[i], _, info = envs[i].step(u_all[i])
@@ -320,22 +326,27 @@ class WamReachVectorEnv(VectorEnv):
             "reward_orientation": terms_[6], "ee_pos": ee, "target_pos": tpos, "distance": dist,
             "torque": U, "step_index": k1, "contact_force": np.zeros(nb), "diverged": diverged,
         }
-        if nb == n:  # every arm: the arrays are the info
-            for key, v in values.items():
-                infos[key] = v
-                infos["_" + key] = np.ones(n, dtype=bool)
-        else:
-            for key, v in values.items():
-                arr = np.zeros((n,) + v.shape[1:], dtype=v.dtype)
-                arr[idx] = v
-                mask = np.zeros(n, dtype=bool)
-                mask[idx] = True
-                infos[key], infos["_" + key] = arr, mask
+        self._put_info(infos, values, idx)
         for r in (np.flatnonzero(terminated).tolist() if terminated.any() else []):
             info = {"distance": float(dist[r])}
             stepping.end_of_episode(fenvs[r], info, bool(diverged[r]), stacklevel=3)
             del info["distance"]
             self._add_info(infos, info, ilist[r])
+
+    def _put_info(self, infos: dict, values: dict, idx: np.ndarray) -> None:
+        """Gymnasium's vector info of the arms ``idx`` from per-key arrays over them (``values``)."""
+        n = self.num_envs
+        if len(idx) == n:  # every arm: the arrays are the info
+            for key, v in values.items():
+                infos[key] = v
+                infos["_" + key] = np.ones(n, dtype=bool)
+        else:
+            mask = np.zeros(n, dtype=bool)
+            mask[idx] = True
+            for key, v in values.items():
+                arr = np.zeros((n,) + v.shape[1:], dtype=v.dtype)
+                arr[idx] = v
+                infos[key], infos["_" + key] = arr, mask.copy()
 
     # ------------------------------------------------------------------ rendering, closing
     def render(self):
