@@ -57,3 +57,46 @@ def test_adapter_matches_dummy_vec_env(kwargs):
 def test_adapter_refuses_a_single_env():
     with pytest.raises(TypeError, match="VectorEnv"):
         Sb3VecEnv(gym.make("WamReach4-v0"))
+
+
+@pytest.mark.parametrize("spec_kw", [
+    {"gravity_compensated": True, "torque_limit": 15.0, "shaping": "position", "reward_scale": 1e-3},
+    {"gravity_compensated": False, "torque_limit": None, "shaping": "terminal", "reward_scale": 0.5},
+])
+def test_rl_stack_matches_dummy_vec_env_of_wrapped_envs(spec_kw):
+    """make_rl_vec_env = DummyVecEnv of spec.make_env (training wrappers, Monitor, shaping, scale)."""
+    from wam_ofc_gym.sb3_vec import make_rl_vec_env
+    from wam_ofc_gym.wrappers import RLEnvSpec
+
+    n = 3
+    spec = RLEnvSpec("WamReach4-v0", frame_skip=10, algo="ppo", env_kwargs={"target": "random", "horizon": 60},
+                     **spec_kw)
+    ours = make_rl_vec_env(spec, n)
+    ref = DummyVecEnv([lambda: spec.make_env(monitor=True, scale_reward=True) for _ in range(n)])
+    assert ours.action_space == ref.action_space and ours.observation_space == ref.observation_space
+    ours.seed(7)
+    ref.seed(7)
+    same_value(ours.reset(), ref.reset(), "reset obs")
+    rng = np.random.default_rng(1)
+    episodes = 0
+    for t in range(15):
+        a = rng.uniform(-1.0, 1.0, size=(n, 4)).astype(np.float32)
+        o1, r1, d1, i1 = ours.step(a)
+        o2, r2, d2, i2 = ref.step(a)
+        same_value(o1, o2, f"step {t} obs")
+        same_value(r1, r2, f"step {t} rewards")
+        same_value(d1, d2, f"step {t} dones")
+        for k in range(n):
+            assert sorted(i1[k]) == sorted(i2[k]), (t, k)
+            for key in i1[k]:
+                if key == "episode":
+                    e1, e2 = dict(i1[k][key]), dict(i2[k][key])
+                    assert abs(e1.pop("t") - e2.pop("t")) < 60 and e1 == e2, (t, k)
+                    episodes += 1
+                elif key == "terminal_observation":
+                    same_value(i1[k][key], i2[k][key], f"step {t} env {k} terminal obs")
+                else:
+                    same_value(i1[k][key], i2[k][key], f"step {t} env {k} info[{key!r}]")
+    assert episodes == 2 * n  # horizon 60 / frame_skip 10: two episodes per arm in 15 steps
+    ours.close()
+    ref.close()

@@ -29,6 +29,9 @@ from wam_ofc_gym.wrappers import DIR_SIDECAR, RLEnvSpec
 
 HYPERPARAMS = Path(__file__).resolve().parent / "hyperparams.yml"
 
+#: The training vector envs of :func:`make_train_env` (``--vec-env``).
+VEC_ENVS = ("native", "dummy", "subproc")
+
 #: The section IV-A targets used for evaluation (one eval env each).
 PAPER_TARGETS = ("center", "left", "right")
 
@@ -57,8 +60,9 @@ class TrainArgs:
     """potential-based shaping for learning: "none", "position" or "terminal" (exact for gamma = 1)"""
     n_envs: int | None = None
     """number of vectorised training envs"""
-    vec_env: str = "dummy"
-    """"dummy" (one process) or "subproc" (one process per env)"""
+    vec_env: str = "native"
+    """"native" (the batched vector env, gym.make_vec(..., "vector_entry_point"); fastest), "dummy" (SB3's
+    DummyVecEnv, one process, same numbers as native) or "subproc" (one process per env)"""
     eval_freq: int = 20000
     """evaluate on the paper's three targets every this many decisions"""
     checkpoint_freq: int = 100000
@@ -149,14 +153,24 @@ def seed_everything(seed: int, torch_threads: int) -> None:
     torch.set_num_threads(torch_threads)
 
 
-def make_train_env(spec: RLEnvSpec, n_envs: int, seed: int, vec_env: str = "dummy"):
-    """``n_envs`` goal-conditioned training envs (random targets), seeded ``seed + i``, scaled reward."""
+def make_train_env(spec: RLEnvSpec, n_envs: int, seed: int, vec_env: str = "native"):
+    """``n_envs`` goal-conditioned training envs (random targets), seeded ``seed + i``, scaled reward.
+
+    ``vec_env``: "native" (:func:`wam_ofc_gym.sb3_vec.make_rl_vec_env`: the arms of one vector env, the
+    wrappers batched; for the same seed the numbers of "dummy"), "dummy" (SB3 ``DummyVecEnv`` of
+    ``spec.make_env``) or "subproc" (``SubprocVecEnv``).
+    """
     from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
 
-    if vec_env not in ("dummy", "subproc"):
-        raise ValueError(f'vec_env must be "dummy" or "subproc", got {vec_env!r}')
-    thunks = [lambda: spec.make_env(monitor=True, scale_reward=True) for _ in range(n_envs)]
-    venv = (DummyVecEnv if vec_env == "dummy" else SubprocVecEnv)(thunks)
+    if vec_env not in VEC_ENVS:
+        raise ValueError(f"vec_env must be one of {list(VEC_ENVS)}, got {vec_env!r}")
+    if vec_env == "native":
+        from wam_ofc_gym.sb3_vec import make_rl_vec_env
+
+        venv = make_rl_vec_env(spec, n_envs, monitor=True, scale_reward=True)
+    else:
+        thunks = [lambda: spec.make_env(monitor=True, scale_reward=True) for _ in range(n_envs)]
+        venv = (DummyVecEnv if vec_env == "dummy" else SubprocVecEnv)(thunks)
     venv.seed(seed)
     return venv
 

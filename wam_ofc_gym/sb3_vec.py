@@ -92,3 +92,135 @@ class Sb3VecEnv(VecEnv):
 
     def get_images(self):
         return list(self.venv.render())
+
+
+class Sb3RLVecEnv(Sb3VecEnv):
+    """The RL training stack of :func:`wam_ofc_gym.wrappers.make_rl_env` over a native vector env, as one SB3
+    ``VecEnv``: for the same seeds, the numbers of SB3's ``DummyVecEnv`` over ``spec.make_env`` envs
+    (``tests/test_sb3_vec.py``), with the arms stepped together by the vector env.
+
+    Per arm, outermost first, the stack is ``[ScaleReward] -> [PotentialShaping] -> Monitor -> RescaleAction
+    -> [TorqueLimit] -> [GravityCompensatedAction] -> env``; here the action maps run batched over the arms
+    (the same element-wise operations), g(q) and the potential per arm with the wrappers' own functions, and
+    the monitor keeps SB3 ``Monitor``'s per-arm float64 sums (``info["episode"]`` with ``r``, ``l``, ``t``
+    and ``total_cost``, ``target_error``, ``energy_abs``).
+
+    Args:
+        venv: a :class:`~wam_ofc_gym.envs.vector.WamReachVectorEnv` (``gym.make_vec(..., "vector_entry_point")``).
+        spec: the :class:`~wam_ofc_gym.wrappers.RLEnvSpec` (gravity, torque limit, shaping, reward scale).
+        scale_reward: apply ``spec.shaping`` and ``spec.reward_scale`` (training); False: raw reward.
+        monitor: add Monitor's ``info["episode"]`` at episode ends.
+    """
+
+    INFO_KEYWORDS = ("total_cost", "target_error", "energy_abs")
+
+    def __init__(self, venv, spec, *, scale_reward: bool = True, monitor: bool = True):
+        import time
+
+        import mujoco
+        from gymnasium import spaces
+        from gymnasium.wrappers.utils import rescale_box
+
+        from .wrappers import limited_box
+
+        super().__init__(venv)
+        box = venv.single_action_space
+        self._limit = None
+        if spec.torque_limit is not None:
+            low, high = limited_box(box.low, box.high, spec.torque_limit)
+            self._limit = (low, high)
+            box = spaces.Box(low.astype(box.dtype), high.astype(box.dtype), dtype=box.dtype)
+        nu = box.shape[0]
+        _, _, self._to_torque = rescale_box(box, np.full(nu, -1.0), np.full(nu, 1.0))  # as RescaleAction
+        self.action_space = spaces.Box(-1.0, 1.0, (nu,), np.float32)
+        self._gravity = bool(spec.gravity_compensated)
+        self._scratch = [mujoco.MjData(e.model) for e in venv.envs] if self._gravity else None
+        self._shaping = spec.shaping if scale_reward and spec.shaping != "none" else None
+        self._scale = float(spec.reward_scale) if scale_reward else None
+        self._monitor = monitor
+        self._clock = time.time
+        self._t_start = time.time()
+        self._rewards = [[] for _ in range(self.num_envs)]
+        self._phi = np.zeros(self.num_envs)
+
+    def _potential(self, i: int) -> float:
+        """PotentialShaping.potential of arm i."""
+        u = self.venv.envs[i]
+        t = u.cost.terminal_terms(u.state())
+        value = t["position"] + t["orientation"]
+        if self._shaping == "terminal":
+            value += t["velocity"]
+        return -float(value)
+
+    def _started(self, arms) -> None:
+        for i in arms:
+            self._rewards[i] = []
+            if self._shaping is not None:
+                self._phi[i] = self._potential(i)
+
+    def reset(self):
+        obs = super().reset()
+        self._started(range(self.num_envs))
+        return obs
+
+    def step_async(self, actions: np.ndarray) -> None:
+        from .model import gravity_compensation
+
+        a = self._to_torque(actions)  # RescaleAction
+        if self._limit is not None:  # TorqueLimit
+            a = np.clip(np.asarray(a, dtype=np.float64), *self._limit)
+        if self._gravity:  # GravityCompensatedAction, with the arm's posture at the decision step
+            g = np.stack([gravity_compensation(e.model, e.data.qpos, s) for e, s in zip(self.venv.envs, self._scratch)])
+            a = np.asarray(a, dtype=np.float64) + g
+        self._actions = a
+
+    def step_wait(self):
+        obs, raw, term, trunc, infos = self.venv.step(self._actions)
+        dones = term | trunc
+        per = self._split(infos, self.num_envs)
+        rewards = np.empty(self.num_envs)
+        for i, r in enumerate(raw.tolist()):
+            info = per[i]
+            info["TimeLimit.truncated"] = bool(trunc[i] and not term[i])
+            self._rewards[i].append(r)
+            if self._monitor and dones[i]:  # SB3 Monitor
+                ep_rew = sum(self._rewards[i])
+                ep = {"r": round(ep_rew, 6), "l": len(self._rewards[i]), "t": round(self._clock() - self._t_start, 6)}
+                for key in self.INFO_KEYWORDS:
+                    ep[key] = info[key]
+                info["episode"] = ep
+            if self._shaping is not None:  # PotentialShaping
+                phi = 0.0 if term[i] else self._potential(i)
+                bonus = phi - self._phi[i].item()
+                self._phi[i] = phi
+                info["reward_shaping"] = bonus
+                r = r + bonus
+            if self._scale is not None:  # ScaleReward
+                r = self._scale * r
+            rewards[i] = r
+        if dones.any():
+            new_obs, reset_infos = self.venv.reset(options={"reset_mask": dones.copy()})
+            reset_per = self._split(reset_infos, self.num_envs)
+            ended = np.flatnonzero(dones).tolist()
+            for i in ended:
+                per[i]["terminal_observation"] = obs[i].copy()
+                obs[i] = new_obs[i]
+                self.reset_infos[i] = reset_per[i]
+            self._started(ended)
+        return obs, rewards.astype(np.float32), dones, per
+
+
+def make_rl_vec_env(spec, n_envs: int, *, scale_reward: bool = True, monitor: bool = True, num_threads=None,
+                    **overrides) -> Sb3RLVecEnv:
+    """:class:`Sb3RLVecEnv` of ``n_envs`` arms of ``spec`` (an :class:`~wam_ofc_gym.wrappers.RLEnvSpec`):
+    the native vector env of ``spec.env_id`` with ``spec.frame_skip`` and ``spec.env_kwargs`` (``overrides``
+    on top), wrapped like ``spec.make_env(monitor, scale_reward)``."""
+    import gymnasium as gym
+
+    from . import ENV_IDS
+
+    if spec.env_id not in ENV_IDS:
+        raise ValueError(f"spec.env_id must be one of {list(ENV_IDS)}, got {spec.env_id!r}")
+    venv = gym.make_vec(spec.env_id, num_envs=n_envs, vectorization_mode="vector_entry_point",
+                        frame_skip=spec.frame_skip, num_threads=num_threads, **{**spec.env_kwargs, **overrides})
+    return Sb3RLVecEnv(venv, spec, scale_reward=scale_reward, monitor=monitor)

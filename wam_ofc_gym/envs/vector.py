@@ -102,6 +102,8 @@ class WamReachVectorEnv(VectorEnv):
             self._plain[i] = self._is_plain(self.envs[i])
         # the compiled step of the plain arms (csrc/envstep.c), or the numpy one of _step_fast
         self._native = vector_native.NativeBatch(self) if native_step.ENABLED else None
+        self._all = np.arange(n)
+        self._ones = np.ones(n, dtype=bool)
 
     @staticmethod
     def _is_plain(env) -> bool:
@@ -182,9 +184,8 @@ class WamReachVectorEnv(VectorEnv):
             raise ValueError(f"actions must have shape {self.action_space.shape} (num_envs, nu) of joint torques, "
                              f"N m, got {a.shape}")
         a = a.astype(np.float64, copy=False)
-        ok = np.isfinite(a).all(axis=1)
-        if not ok.all():
-            i = int(np.flatnonzero(~ok)[0])
+        if not np.isfinite(a).all():
+            i = int(np.flatnonzero(~np.isfinite(a).all(axis=1))[0])
             raise ValueError(f"actions of env {i} contain NaN or inf: {a[i].tolist()}")
         return np.minimum(np.maximum(a, self._low), self._high)
 
@@ -231,16 +232,18 @@ class WamReachVectorEnv(VectorEnv):
         rewards = np.zeros(n)
         terms = np.zeros(n, dtype=bool)
         resetting = self._autoreset.copy()
-        fast = np.flatnonzero(self._plain & ~resetting)
+        common = self._plain.all() and not resetting.any()  # every arm plain, none resetting
+        fast = self._all if common else np.flatnonzero(self._plain & ~resetting)
         if len(fast) and self._native is not None:
             self._native.step(self, fast, u_all, rewards, terms, infos)
         elif len(fast):
             self._step_fast(fast, u_all, rewards, terms, infos)
-        for i in np.flatnonzero(~self._plain & ~resetting).tolist():
-            self._obs[i], rewards[i], terms[i], _, info = envs[i].step(u_all[i])
-            self._add_info(infos, info, i)
-        for i in np.flatnonzero(resetting):
-            self._reset_one(i, infos)
+        if not common:
+            for i in np.flatnonzero(~self._plain & ~resetting).tolist():
+                self._obs[i], rewards[i], terms[i], _, info = envs[i].step(u_all[i])
+                self._add_info(infos, info, i)
+            for i in np.flatnonzero(resetting):
+                self._reset_one(i, infos)
         self._autoreset = terms.copy()
         return self._obs.copy(), rewards, terms, np.zeros(n, dtype=bool), infos
 
@@ -339,7 +342,7 @@ class WamReachVectorEnv(VectorEnv):
         if len(idx) == n:  # every arm: the arrays are the info
             for key, v in values.items():
                 infos[key] = v
-                infos["_" + key] = np.ones(n, dtype=bool)
+                infos["_" + key] = self._ones.copy()
         else:
             mask = np.zeros(n, dtype=bool)
             mask[idx] = True

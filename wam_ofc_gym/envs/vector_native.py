@@ -35,10 +35,14 @@ class NativeBatch:
         self.arms = (ctypes.c_void_p * n)(*[s.address for s in self.steps])
         self.all = np.arange(n, dtype=np.int32)
         self._fn = native_step._LIB.wam_env_step_batch
+        self.target = venv.envs[0].obs_slices["target_pos"]
+        for i, env in enumerate(venv.envs):
+            self.io[i, :3] = env._k, env._energy_abs, env._energy_sq
 
     def episode(self, i: int, env) -> None:
-        """Re-point arm i at its new episode's cost data (after its reset)."""
+        """Re-point arm i at its new episode's cost data and take its step count and sums (after its reset)."""
         self.steps[i].episode(env)
+        self.io[i, :3] = env._k, env._energy_abs, env._energy_sq
 
     def _run(self, idx: np.ndarray, sink: list) -> None:
         local = mjlog.local
@@ -68,32 +72,36 @@ class NativeBatch:
                     mjlog.forward(sink)
 
     def step(self, venv, idx: np.ndarray, u_all, rewards, terms, infos) -> None:
-        """The step of the plain arms ``idx`` (see ``WamReachVectorEnv._step_fast``)."""
+        """The step of the plain arms ``idx`` (see ``WamReachVectorEnv._step_fast``). The io rows hold each
+        arm's step count and energy sums between steps (:meth:`episode` sets them at a reset)."""
         n, envs, io = venv.num_envs, venv.envs, self.io
         every = len(idx) == n
         sel = slice(None) if every else idx
         ilist = idx.tolist()
-        fenvs = [envs[i] for i in ilist]
+        fenvs = envs if every else [envs[i] for i in ilist]
         self.act[sel] = u_all[sel]
-        io[sel, :3] = [(e._k, e._energy_abs, e._energy_sq) for e in fenvs]
         self.plant(venv, self.all if every else idx.astype(np.int32))
         r = io[sel]
-        if (r[:, IO_STATUS] < 0).any():
-            raise RuntimeError("the native env step rejected an arm (non-finite action or model sizes)")
-        k1 = r[:, IO_K].astype(np.int64)
-        energy, joint, vel, soft = (r[:, c].copy() for c in (IO_ENERGY, IO_JOINT, IO_VEL, IO_SOFT))
-        reward = r[:, IO_REWARD].copy()
+        st = r[:, IO_STATUS]
         nb = len(ilist)
-        obs = venv._obs[sel]
         diverged = np.zeros(nb, dtype=bool)
-        for j in np.flatnonzero(r[:, IO_STATUS]).tolist():  # rare: the single env's divergence test
-            env = fenvs[j]
-            env._diverged = checks.divergence_reason(env.model, env.data, obs[j], env._obs_bound, env.obs_slices,
-                                                     env._mj_messages)
-            diverged[j] = env._diverged is not None
-        terminated = (k1 >= venv.horizon) | diverged
+        if st.any():  # rare: a rejected arm, or the divergence screen failed
+            if (st < 0).any():
+                raise RuntimeError("the native env step rejected an arm (non-finite action or model sizes)")
+            obs = venv._obs[sel]
+            for j in np.flatnonzero(st).tolist():  # the single env's divergence test
+                env = fenvs[j]
+                env._diverged = checks.divergence_reason(env.model, env.data, obs[j], env._obs_bound,
+                                                         env.obs_slices, env._mj_messages)
+                diverged[j] = env._diverged is not None
+        k1 = r[:, IO_K].astype(np.int64)
+        energy, joint, vel, soft, reward, dist = (r[:, c].copy() for c in (IO_ENERGY, IO_JOINT, IO_VEL, IO_SOFT,
+                                                                           IO_REWARD, IO_DISTANCE))
+        terminated = k1 >= venv.horizon
+        terminated |= diverged
         position, velocity, orientation = np.zeros(nb), np.zeros(nb), np.zeros(nb)
-        for j in np.flatnonzero(terminated).tolist():  # once per episode: the terminal cost, the single env's sum
+        ended = np.flatnonzero(terminated).tolist() if terminated.any() else []
+        for j in ended:  # once per episode: the terminal cost, the single env's sum
             if not diverged[j]:
                 e = fenvs[j]
                 t = e.cost.terminal_terms(np.concatenate([e._qpos, e._qvel]))
@@ -105,22 +113,21 @@ class NativeBatch:
                          + -float(position[j]) + -float(velocity[j]) + -float(orientation[j]))
         rewards[sel] = reward
         terms[sel] = terminated
-        for env, k, ea, es, rw in zip(fenvs, k1.tolist(), r[:, 1].tolist(), r[:, 2].tolist(), reward.tolist()):
+        for env, k, ea, es, rw, m in zip(fenvs, k1.tolist(), r[:, 1].tolist(), r[:, 2].tolist(), reward.tolist(),
+                                         r[:, IO_MESSAGES].tolist()):
             env._k, env._energy_abs, env._energy_sq = k, ea, es
             env._total_cost -= rw
-            if env._mj_messages and env._diverged is None:  # a message that was not a divergence: pass it on
+            if m and env._mj_messages and env._diverged is None:  # a message that was not a divergence
                 mjlog.forward(env._mj_messages)
-        ts = venv.envs[0].obs_slices["target_pos"]
-        dist = r[:, IO_DISTANCE].copy()
         values = {
             "reward_energy": -energy, "reward_joint_limit": -joint, "reward_velocity_limit": -vel,
             "reward_soft_start_stop": -soft, "reward_position": -position, "reward_velocity": -velocity,
-            "reward_orientation": -orientation, "ee_pos": venv._ee[sel].copy(), "target_pos": obs[:, ts].copy(),
-            "distance": dist, "torque": self.U[sel].copy(), "step_index": k1, "contact_force": np.zeros(nb),
-            "diverged": diverged,
+            "reward_orientation": -orientation, "ee_pos": venv._ee[sel].copy(),
+            "target_pos": venv._obs[sel, self.target].copy(), "distance": dist, "torque": self.U[sel].copy(),
+            "step_index": k1, "contact_force": np.zeros(nb), "diverged": diverged,
         }
         venv._put_info(infos, values, idx)
-        for j in (np.flatnonzero(terminated).tolist() if terminated.any() else []):
+        for j in ended:
             info = {"distance": float(dist[j])}
             stepping.end_of_episode(fenvs[j], info, bool(diverged[j]), stacklevel=4)
             del info["distance"]
