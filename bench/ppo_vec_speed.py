@@ -7,8 +7,9 @@ DummyVecEnv of the wrapped envs of train/hyperparams.yml).
 Each row: one ``model.learn`` of n_envs x n_steps decisions (one rollout and one update with PPO's
 hyperparameters of train/hyperparams.yml), in paired rounds of rotating order, median reported, with the
 1-minute load. JSON lines ``{"case": "ppo", "vec_env", "n_envs", "frame_skip", "decisions_per_s", ...}``.
-The "native" and "dummy_raw" rows act on raw torques (N m): the adapter does not carry the training wrappers
-(gravity compensation, torque limit, shaping, reward scale), so only "train_stack" is today's trainer.
+The "native" and "dummy_raw" rows act on raw torques (N m) (``Sb3VecEnv`` without the training wrappers);
+"train_stack" is the trainer on ``DummyVecEnv`` (``vec_env="dummy"``), "train_stack_native" the trainer's
+default (``vec_env="native"``: ``Sb3RLVecEnv``, the same wrappers batched over the vector env, same numbers).
 """
 
 from __future__ import annotations
@@ -45,7 +46,8 @@ def venvs(n: int, fs: int, hp: dict) -> dict:
         "native": VecMonitor(Sb3VecEnv(gym.make_vec("WamReach4-v0", num_envs=n, vectorization_mode="vector_entry_point",
                                                     **kw))),
         "dummy_raw": VecMonitor(DummyVecEnv([lambda: gym.make("WamReach4-v0", **kw) for _ in range(n)])),
-        "train_stack": make_train_env(spec, n, 0),
+        "train_stack": make_train_env(spec, n, 0, vec_env="dummy"),
+        "train_stack_native": make_train_env(spec, n, 0, vec_env="native"),
     }
 
 

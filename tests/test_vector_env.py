@@ -209,3 +209,23 @@ def test_gymnasium_vector_wrappers_accept_it():
     np.testing.assert_array_equal(info["episode"]["l"], 5)
     np.testing.assert_array_equal(info["episode"]["r"], -info["total_cost"])  # the episode return is -(v*)
     vec.close()
+
+
+def test_arm_access_seeds_and_closed_errors_as_sync_vector_env():
+    vec = make(3, frame_skip=10)
+    ref = gym.vector.SyncVectorEnv([lambda: gym.make("WamReach4-v0", frame_skip=10) for _ in range(3)])
+    vec.reset(seed=3)
+    ref.reset(seed=3)
+    assert vec.np_random_seed == ref.np_random_seed == (3, 4, 5)
+    assert [g.bit_generator.state for g in vec.np_random] == [g.bit_generator.state for g in ref.np_random]
+    assert vec.get_attr("horizon") == ref.get_attr("horizon") == (800,) * 3
+    for x, y in zip(vec.call("gravity_compensation"), ref.call("gravity_compensation")):
+        same(x, y, "call")
+    with pytest.raises(NotImplementedError, match="set_attr"):
+        vec.set_attr("horizon", 100)
+    vec.close()
+    ref.close()
+    for bad in (lambda: vec.step(np.zeros((3, 4))), lambda: vec.reset(seed=0), vec.render,
+                lambda: vec.get_attr("horizon")):
+        with pytest.raises(RuntimeError, match="closed"):
+            bad()

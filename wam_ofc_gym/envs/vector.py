@@ -21,7 +21,6 @@ from concurrent.futures import ThreadPoolExecutor
 
 import mujoco
 import numpy as np
-from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
@@ -29,6 +28,7 @@ from .. import mjlog
 from ..config import check_int
 from . import checks, episode, native_step, stepping, vector_native
 from .reach import WamReachEnv
+from .vector_api import ArmsAccess
 
 _W = checks.BAD_WARNINGS
 _X_SPEC = stepping.X_SPEC  # x = (q, q_dot)
@@ -36,7 +36,7 @@ _Q_SPEC = int(mujoco.mjtState.mjSTATE_QPOS)
 _MODES = (AutoresetMode.NEXT_STEP, AutoresetMode.DISABLED)
 
 
-class WamReachVectorEnv(VectorEnv):
+class WamReachVectorEnv(ArmsAccess, VectorEnv):
     """``num_envs`` WAM reaching arms stepped together.
 
     Args:
@@ -95,7 +95,6 @@ class WamReachVectorEnv(VectorEnv):
         self._plain = np.zeros(n, dtype=bool)  # episode without perturbations: the batched path
         self._autoreset = np.zeros(n, dtype=bool)
         self._pool = ThreadPoolExecutor(self.num_threads - 1) if self.num_threads > 1 else None
-        self._np_random, self._np_random_seed = None, None
         self._slots = [self._slot(i) for i in range(n)]
         for i in range(n):
             self._obs[i] = self.envs[i]._obs_buffer
@@ -145,6 +144,7 @@ class WamReachVectorEnv(VectorEnv):
 
     def reset(self, *, seed=None, options=None):
         """Reset the arms (all, or those of ``options["reset_mask"]``); (obs (num_envs, obs_dim), info)."""
+        self._check_open()
         seeds, per, mask = self._per_env(seed, options)
         for i in np.flatnonzero(mask):  # check every arm's episode before any arm changes
             env = self.envs[i]
@@ -157,8 +157,6 @@ class WamReachVectorEnv(VectorEnv):
                 raise type(err)(f"env {i}: {err}") from err
             finally:
                 episode.rng_restore(env, saved)
-        if seed is not None and mask.all():
-            self._np_random, self._np_random_seed = seeding.np_random(seeds[0])
         infos: dict = {}
         for i in np.flatnonzero(mask):
             self._reset_one(i, infos, seed=seeds[i], options=per[i])
@@ -223,6 +221,7 @@ class WamReachVectorEnv(VectorEnv):
 
     def step(self, actions):
         """Step every arm with its row of ``actions`` (num_envs, nu), N m; Gymnasium's batched 5-tuple."""
+        self._check_open()
         u_all = self._check_actions(actions)
         n, envs = self.num_envs, self.envs
         if self.autoreset_mode == AutoresetMode.DISABLED and self._autoreset.any():
@@ -354,6 +353,7 @@ class WamReachVectorEnv(VectorEnv):
     # ------------------------------------------------------------------ rendering, closing
     def render(self):
         """One frame per arm (a tuple), as ``SyncVectorEnv``; ``None`` entries without a render mode."""
+        self._check_open()
         return tuple(env.render() for env in self.envs)
 
     def close_extras(self, **kwargs) -> None:
