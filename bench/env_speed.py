@@ -9,9 +9,12 @@ the 1-minute load average beside it (the machine is shared). JSON lines:
 
 * ``{"case": "env_step", "env", "frame_skip", "steps_per_s", "raw_steps_per_s", "ratio", "load1"}``: ``gym.make``
   env.step vs a bare ``mujoco.mj_step`` loop on ``env.unwrapped.model``; also for ``Reacher-v5`` (the anchor).
+  The WAM lines add ``python_steps_per_s`` / ``python_ratio``: the same env with the compiled step switched off
+  (the Python step, ``WAM_OFC_NATIVE=0``), timed in the same rounds: before / after the kernel, paired.
 * ``{"case": "vector", "env", "num_envs", "frame_skip", "steps_per_s", "sync_steps_per_s", "ratio", "load1"}``:
   ``gym.make_vec(..., vectorization_mode="vector_entry_point")`` (default ``num_threads=1``;
-  ``steps_per_s_2threads`` with ``num_threads=2``) vs ``vectorization_mode="sync"``.
+  ``steps_per_s_2threads`` with ``num_threads=2``) vs ``vectorization_mode="sync"`` (whose envs take the compiled
+  step too); ``sync_python_steps_per_s`` / ``ratio_to_sync_python``: SyncVectorEnv with the Python step.
 """
 
 from __future__ import annotations
@@ -29,6 +32,7 @@ import numpy as np  # noqa: E402
 from timing import emit, paired  # noqa: E402
 
 import wam_ofc_gym  # noqa: E402
+from wam_ofc_gym.envs import native_step  # noqa: E402
 
 
 def env_loop(env, steps: int, actions: np.ndarray):
@@ -68,6 +72,20 @@ def vec_loop(venv, decisions: int, actions: np.ndarray):
     return run
 
 
+def python_step(run):
+    """``run`` with the compiled env step switched off (the Python step of ``WAM_OFC_NATIVE=0``, same numbers)."""
+
+    def wrapped():
+        saved = native_step.ENABLED
+        native_step.ENABLED = False
+        try:
+            run()
+        finally:
+            native_step.ENABLED = saved
+
+    return wrapped
+
+
 def load1() -> float:
     return round(os.getloadavg()[0], 2)
 
@@ -83,11 +101,20 @@ def env_case(env_id: str, fs: int, steps: int, rounds: int, rng) -> None:
         actions = np.clip(g + rng.normal(0, 2.0, size=(512, g.size)), low, high)
     else:
         actions = rng.uniform(low, high, size=(512, low.size))
-    med, _ = paired({"env": env_loop(env, steps, actions),
-                     "raw": raw_loop(env.unwrapped.model, steps * fs, actions)}, rounds, 1)
+    variants = {"env": env_loop(env, steps, actions), "raw": raw_loop(env.unwrapped.model, steps * fs, actions)}
+    wam = env_id in wam_ofc_gym.ENV_IDS
+    if wam:  # the same env with its Python step (the step before the compiled kernel), in the same rounds
+        python_env = gym.make(env_id, **kw)
+        variants["env_python"] = python_step(env_loop(python_env, steps, actions))
+    med, _ = paired(variants, rounds, 1)
     e, r = steps * fs / med["env"] * 1e3, steps * fs / med["raw"] * 1e3
-    emit({"case": "env_step", "env": env_id, "frame_skip": fs, "steps_per_s": round(e), "raw_steps_per_s": round(r),
-          "ratio": round(e / r, 3), "load1": load1(), "mujoco": mujoco.__version__})
+    line = {"case": "env_step", "env": env_id, "frame_skip": fs, "steps_per_s": round(e), "raw_steps_per_s": round(r),
+            "ratio": round(e / r, 3), "load1": load1(), "mujoco": mujoco.__version__}
+    if wam:
+        p = steps * fs / med["env_python"] * 1e3
+        line.update(native=native_step.available(), python_steps_per_s=round(p), python_ratio=round(p / r, 3))
+        python_env.close()
+    emit(line)
     env.close()
 
 
@@ -99,12 +126,14 @@ def vector_case(env_id: str, fs: int, n: int, decisions: int, rounds: int, rng) 
     high = vec.single_action_space.high
     actions = np.clip(info["u_init"][None] + rng.normal(0, 0.1, size=(64, n, high.size)) * high, -high, high)
     med, _ = paired({"vector": vec_loop(vec, decisions, actions), "vector_2threads": vec_loop(vec1, decisions, actions),
-                     "sync": vec_loop(sync, decisions, actions)}, rounds, 1)
+                     "sync": vec_loop(sync, decisions, actions),
+                     "sync_python": python_step(vec_loop(sync, decisions, actions))}, rounds, 1)
     steps = decisions * n * fs
-    v, s = steps / med["vector"] * 1e3, steps / med["sync"] * 1e3
+    v, s, p = (steps / med[k] * 1e3 for k in ("vector", "sync", "sync_python"))
     emit({"case": "vector", "env": env_id, "num_envs": n, "frame_skip": fs, "steps_per_s": round(v),
           "sync_steps_per_s": round(s), "ratio": round(v / s, 2), "num_threads": vec.unwrapped.num_threads,
-          "steps_per_s_2threads": round(steps / med["vector_2threads"] * 1e3), "load1": load1()})
+          "steps_per_s_2threads": round(steps / med["vector_2threads"] * 1e3), "sync_python_steps_per_s": round(p),
+          "ratio_to_sync_python": round(v / p, 2), "native": native_step.available(), "load1": load1()})
     vec.close()
     vec1.close()
     sync.close()

@@ -29,11 +29,14 @@ def test_python_step_matches_reference(name, monkeypatch):
      False),
     ({"perturbations": {"obstacle": {"pos": (-0.1, 0.0, 0.66), "radius": 0.06}}}, False),
 ])
-def test_compiled_step_is_taken_where_it_applies(kwargs, native):
+def test_compiled_step_is_taken_where_it_applies(kwargs, native, monkeypatch):
+    calls = []
+    kernel = native_step._ENV_STEP
+    monkeypatch.setattr(native_step, "_ENV_STEP", lambda *a: calls.append(1) or kernel(*a))
     env = gym.make("WamReach4-v0", **kwargs)
     env.reset(seed=0)
     env.step(env.action_space.sample() * 0.1)
-    assert ("_native_step" in env.unwrapped.__dict__) == native
+    assert len(calls) == int(native)
 
 
 @needs_native

@@ -152,7 +152,9 @@ class NativeStep:
         s.control_noise = float(env._control_noise)
         self.torque = bool(env._has_torque_noise)
         self.control = env._control_noise > 0
-        self.key = (env.cost, env._perturbations, env._torque_std)
+        self.noisy = self.torque or self.control
+        self.cost, self.pert, self.std = env.cost, env._perturbations, env._torque_std  # the episode's key
+        self.applies = not (env._perturbations.force_pulses or env._obstacle_on)
         self._episode_keep = (cd, std)
 
 
@@ -167,15 +169,13 @@ def for_env(env) -> NativeStep | None:
     step (force pulses, an obstacle, the switch off)."""
     if not ENABLED:
         return None
-    p = env._perturbations
-    if p.force_pulses or env._obstacle_on:
-        return None
     ns = env.__dict__.get("_native_step")
-    if ns is None:
-        ns = env.__dict__["_native_step"] = NativeStep(env)
-    elif ns.key[0] is not env.cost or ns.key[1] is not p or ns.key[2] is not env._torque_std:
-        ns.episode(env)
-    return ns
+    if ns is None or ns.cost is not env.cost or ns.pert is not env._perturbations or ns.std is not env._torque_std:
+        if ns is None:
+            ns = env.__dict__["_native_step"] = NativeStep(env)
+        else:
+            ns.episode(env)
+    return ns if ns.applies else None
 
 
 def step(env, ns: NativeStep, action):
@@ -186,15 +186,16 @@ def step(env, ns: NativeStep, action):
         check_steppable(env)
     a = action
     if type(a) is np.ndarray and a.dtype.char == "d" and a.shape == ns.shape:
-        if (ns.torque or ns.control) and not math.isfinite(a @ a):  # raise before the noise draws
+        if ns.noisy and not math.isfinite(a @ a):  # raise before the noise draws
             checks.check_action(a, env._ctrl_low, env._ctrl_high)
         ns.act[:] = a
     else:
         ns.act[:] = checks.check_action(a, env._ctrl_low, env._ctrl_high)
-    if ns.control:
-        ns.ctrl_eps[:] = env.np_random.normal(size=ns.ctrl_eps.shape[0])
-    if ns.torque:
-        ns.noise[:] = env.np_random.normal(size=ns.noise.shape)
+    if ns.noisy:
+        if ns.control:
+            ns.ctrl_eps[:] = env.np_random.normal(size=ns.ctrl_eps.shape[0])
+        if ns.torque:
+            ns.noise[:] = env.np_random.normal(size=ns.noise.shape)
     st, k, ea, es, reward, energy, joint, vel, soft, dist, _ = _ENV_STEP(ns.address, env._k, env._energy_abs,
                                                                          env._energy_sq)
     if st < 0:
