@@ -44,3 +44,22 @@ def test_bench_table_says_never_for_infinity():
     assert "| 7-DoF (best 168.70) | fddp | 176.00 | 500 | never | 35.0 |" in out
     assert "| 7-DoF (best 168.70) | ours | 168.70 | 156 | 4.20 | 25.0 |" in out
     assert "FDDP reaches ours never" in out  # no time_to_other_final_cost given
+
+
+def test_throughput_tables_from_bench_lines():
+    from wam_ofc_gym.report import throughput_tables
+
+    lines = [{"case": "env_step", "env": "Reacher-v5", "frame_skip": 2, "steps_per_s": 9000, "ratio": 0.51,
+              "load1": 1.0},
+             {"case": "env_step", "env": "WamReach4-v0", "frame_skip": 1, "steps_per_s": 80000, "ratio": 0.7,
+              "python_ratio": 0.2, "load1": 1.5},
+             {"case": "vector", "env": "WamReach4-v0", "num_envs": 16, "frame_skip": 10, "steps_per_s": 150000,
+              "ratio": 1.25, "ratio_to_sync_python": 2.5, "steps_per_s_2threads": 140000, "load1": 2.0},
+             {"case": "ppo", "vec_env": "train_stack_native", "n_envs": 16, "frame_skip": 10,
+              "decisions_per_s": 3100.4, "load1": 2.5}]
+    out = throughput_tables(lines)
+    assert "| Reacher-v5 | 2 | 0.510 | (anchor) | 9000 | 1.00 |" in out
+    assert "| WamReach4-v0 | 1 | 0.700 | 0.200 | 80000 | 1.50 |" in out
+    assert "| WamReach4-v0 (16) | 10 | 150000 | 1.25 | 2.50 | 140000 | 2.00 |" in out
+    assert "| train_stack_native (16, 10) | 3100 | 2.50 |" in out
+    assert throughput_tables([]) == ""

@@ -4,7 +4,9 @@ The README quotes two kinds of figures, both produced by commands and committed 
 
 * ``reference/results.json``: ``wam-ofc reproduce --out reference`` (the reproduction, seed 0);
 * ``reference/bench_ilqg.jsonl``: ``python bench/ilqg_speed.py > reference/bench_ilqg.jsonl`` (solver speed
-  and optimality against Crocoddyl).
+  and optimality against Crocoddyl);
+* ``reference/bench_env.jsonl`` (beside it): ``(python bench/env_speed.py; python bench/ppo_vec_speed.py) >
+  reference/bench_env.jsonl`` (env and vector env throughput, PPO decisions/s; :func:`throughput_tables`).
 
 :func:`update_readme` rewrites the blocks between ``<!-- generated:NAME -->`` and ``<!-- /generated:NAME -->``
 in the README from those files, so that no number there is typed by hand; ``wam-ofc readme --check``
@@ -18,7 +20,11 @@ import math
 import re
 from pathlib import Path
 
-__all__ = ["BLOCKS", "bench_tables", "claims_list", "load_bench", "mpc_table", "reproduction_table", "update_readme"]
+__all__ = ["BLOCKS", "ENV_BENCH", "bench_tables", "claims_list", "load_bench", "mpc_table", "reproduction_table",
+           "throughput_tables", "update_readme"]
+
+#: File name of the throughput bench lines, looked up beside the solver bench file.
+ENV_BENCH = "bench_env.jsonl"
 
 _TASK_LABEL = {"wam4": "4-DoF (II)", "wam7": "7-DoF (III)", "wam7pose": "7-DoF pose (IV)"}
 
@@ -161,6 +167,37 @@ def bench_tables(lines: list[dict]) -> str:
     return "\n".join(out).rstrip()
 
 
+def throughput_tables(lines: list[dict]) -> str:
+    """The README's throughput tables from the lines of ``bench/env_speed.py`` and ``bench/ppo_vec_speed.py``:
+    env step / raw ``mj_step`` (compiled and Python step, same rounds), the vector env against SyncVectorEnv,
+    PPO decisions/s per training stack."""
+    out = []
+    env = [ln for ln in lines if ln.get("case") == "env_step"]
+    if env:
+        out += ["| env | frame_skip | env.step / raw mj_step: compiled step | Python step | plant steps/s | 1-min load |",
+                "|---|---|---|---|---|---|"]
+        for ln in env:
+            py = f"{ln['python_ratio']:.3f}" if "python_ratio" in ln else "(anchor)"
+            out.append(f"| {ln['env']} | {ln['frame_skip']} | {ln['ratio']:.3f} | {py} | {ln['steps_per_s']} | "
+                       f"{ln['load1']:.2f} |")
+        out.append("")
+    vec = [ln for ln in lines if ln.get("case") == "vector"]
+    if vec:
+        out += ["| vector env (num_envs) | frame_skip | plant steps/s | / SyncVectorEnv | / SyncVectorEnv, Python step "
+                "| 2 threads, steps/s | 1-min load |", "|---|---|---|---|---|---|---|"]
+        for ln in vec:
+            out.append(f"| {ln['env']} ({ln['num_envs']}) | {ln['frame_skip']} | {ln['steps_per_s']} | "
+                       f"{ln['ratio']:.2f} | {ln.get('ratio_to_sync_python', float('nan')):.2f} | "
+                       f"{ln['steps_per_s_2threads']} | {ln['load1']:.2f} |")
+        out.append("")
+    ppo = [ln for ln in lines if ln.get("case") == "ppo"]
+    if ppo:
+        out += ["| PPO on (n_envs, frame_skip) | decisions/s | 1-min load |", "|---|---|---|"]
+        out += [f"| {ln['vec_env']} ({ln['n_envs']}, {ln['frame_skip']}) | {ln['decisions_per_s']:.0f} | "
+                f"{ln['load1']:.2f} |" for ln in ppo]
+    return "\n".join(out).rstrip()
+
+
 #: README blocks and the function generating each (from the reproduction results and the bench lines).
 BLOCKS = {
     "reproduction": lambda results, bench: reproduction_table(results) + "\n\n" + (
@@ -173,7 +210,8 @@ BLOCKS = {
 
 
 def update_readme(readme: str | Path, results: str | Path, bench: str | Path, check: bool = False) -> bool:
-    """Rewrite the generated blocks of ``readme`` from ``results`` (results.json) and ``bench`` (JSON lines).
+    """Rewrite the generated blocks of ``readme`` from ``results`` (results.json) and ``bench`` (JSON lines),
+    and the ``throughput`` block from :data:`ENV_BENCH` beside ``bench`` when that file exists.
 
     Returns True when the README was (``check=False``) or would be (``check=True``) left unchanged.
     """
@@ -181,8 +219,13 @@ def update_readme(readme: str | Path, results: str | Path, bench: str | Path, ch
     text = readme.read_text()
     res = json.loads(Path(results).read_text())
     lines = load_bench(bench)
+    env_bench = Path(bench).with_name(ENV_BENCH)
     new = text
-    for name, make in BLOCKS.items():
+    blocks = dict(BLOCKS)
+    if env_bench.exists():
+        env_lines = load_bench(env_bench)
+        blocks["throughput"] = lambda results, bench: throughput_tables(env_lines)
+    for name, make in blocks.items():
         pat = re.compile(rf"(<!-- generated:{name} -->\n)(.*?)(<!-- /generated:{name} -->)", re.S)
         if not pat.search(new):
             raise ValueError(f"{readme}: no <!-- generated:{name} --> ... <!-- /generated:{name} --> block")

@@ -6,6 +6,9 @@ observation is the new episode's, ``info["terminal_observation"]`` holds the las
 terminated and truncated (``info["TimeLimit.truncated"]``), and infos are a list of per-arm dicts. The adapter
 resets the ended arms with ``reset(options={"reset_mask": ...})``, so on a NEXT_STEP vector env it gives, for
 the same seeds, the numbers of SB3's ``DummyVecEnv`` over single envs (``tests/test_sb3_vec.py``).
+
+:class:`Sb3RLVecEnv` / :func:`make_rl_vec_env` add the training wrappers of
+:func:`wam_ofc_gym.wrappers.make_rl_env` (batched over the arms): what ``train/`` trains on by default.
 """
 
 from __future__ import annotations
