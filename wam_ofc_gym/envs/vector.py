@@ -4,11 +4,13 @@
 :class:`WamReachVectorEnv` holds ``num_envs`` :class:`~wam_ofc_gym.envs.reach.WamReachEnv` instances and uses their
 own ``MjModel`` / ``MjData``, costs and generators, so that each arm's numbers are bit for bit those of the single
 env (``tests/test_vector_env.py`` compares with ``SyncVectorEnv``). A step of arms whose episode has no
-perturbation (the default) runs the plant steps of all arms in one loop around ``mujoco.mj_step`` (or on a
-persistent pool of ``num_threads`` threads: ``mj_step`` releases the GIL) and the cost of all arms and plant steps at
-once in numpy, with the same floating-point operations as :mod:`~wam_ofc_gym.envs.stepping` (sums of squares via
-:func:`numpy.vecdot`, i.e. the BLAS ``ddot`` of the single env's ``a @ a``). Arms with perturbations in their
-episode (noise, pulses, an obstacle) take the single env's own ``step``.
+perturbation (the default) runs the single env's compiled step (``csrc/envstep.c``) over all arms in one C call
+(or one per thread of a persistent pool of ``num_threads`` threads; the calls release the GIL) and batches the
+rest (:mod:`~wam_ofc_gym.envs.vector_native`). Without the native library (or with ``WAM_OFC_NATIVE=0``) the
+plant steps of all arms run in one loop around ``mujoco.mj_step`` (or on the pool) and the cost of all arms and
+plant steps at once in numpy, with the same floating-point operations as :mod:`~wam_ofc_gym.envs.stepping` (sums
+of squares via :func:`numpy.vecdot`, i.e. the BLAS ``ddot`` of the single env's ``a @ a``). Arms with force
+pulses or an obstacle in their episode take the single env's own ``step`` (as do noisy ones).
 
 Autoreset: Gymnasium 1.x ``AutoresetMode.NEXT_STEP`` (default: the step after a termination resets that arm,
 ignores its action and returns its reset observation and info, reward 0, ``terminated=False``) and
@@ -41,9 +43,10 @@ class WamReachVectorEnv(ArmsAccess, VectorEnv):
 
     Args:
         num_envs: number of arms, >= 1.
-        num_threads: threads stepping the plants, 1..256 (default 1: on the 2-core test machine, quiet or
-            loaded, a second thread was slower, the GIL hand-offs of the per-arm calls costing more than the
-            ~5-10 us ``mj_step`` they overlap; ``bench/env_speed.py`` prints both).
+        num_threads: threads stepping the plants, 1..256 (default 1: on the shared 2-core test machine a second
+            thread was slower, with the Python loop and with the compiled batch alike: the pool's hand-off per
+            step costs more than the arm steps it overlaps on a loaded machine; ``bench/env_speed.py`` prints
+            both).
         autoreset_mode: ``AutoresetMode.NEXT_STEP`` (default) or ``AutoresetMode.DISABLED`` (or their strings).
         render_mode: as the single env (``render()`` returns one frame per arm).
         **env_kwargs: the kwargs of :class:`~wam_ofc_gym.envs.reach.WamReachEnv` (the same for every arm).
