@@ -99,3 +99,23 @@ def test_vector_env_takes_the_compiled_step():
     vec.step(np.zeros((2, 4)))
     assert io[:, 0].tolist() == [1.0, 1.0]  # the kernel's step counters
     vec.close()
+
+
+@needs_native
+def test_compiled_step_takes_any_action_form_like_the_python_step():
+    """Lists, float32, strided views and ints give the Python step's numbers; a wrong shape the same error."""
+    u = np.array([[3.0, -1.5, 100.0, 0.25], [0.0, 0.0, 0.0, 0.0]])
+    forms = [u[0].tolist(), u[0].astype(np.float32), np.stack([u[0]] * 2, axis=1)[:, 0],
+             np.array([3, -1, 100, 0]), u[0]]
+    out = {}
+    for enabled in (True, False):
+        native_step.ENABLED = enabled
+        try:
+            env = gym.make("WamReach4-v0")
+            env.reset(seed=0)
+            out[enabled] = [float(env.step(a)[1]).hex() for a in forms]
+            with pytest.raises(ValueError, match="shape"):
+                env.step(np.zeros((1, 4)))
+        finally:
+            native_step.ENABLED = native_step.available()
+    assert out[True] == out[False]

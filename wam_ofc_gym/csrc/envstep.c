@@ -84,6 +84,13 @@ enum {
 };
 
 int wam_env_struct_size(void) { return (int)sizeof(wam_env); }
+
+/* Copy n doubles of an action into the struct's act buffer; -1 (nothing copied) unless n == nu. */
+int wam_env_set_action(const wam_env* s, const double* a, long n) {
+    if (n != s->nu) return -1;
+    memcpy((double*)s->act, a, (size_t)n * sizeof(double));
+    return 0;
+}
 int wam_env_io_size(void) { return WAM_IO_N; }
 
 static double np_max(double a, double b) { return (a >= b || a != a) ? a : b; }

@@ -185,21 +185,27 @@ def step(env, ns: NativeStep, action):
 
         check_steppable(env)
     a = action
-    if type(a) is np.ndarray and a.dtype.char == "d" and a.shape == ns.shape:
-        if ns.noisy and not math.isfinite(a @ a):  # raise before the noise draws
-            checks.check_action(a, env._ctrl_low, env._ctrl_high)
-        ns.act[:] = a
-    else:
-        ns.act[:] = checks.check_action(a, env._ctrl_low, env._ctrl_high)
-    if ns.noisy:
+    if ns.noisy:  # the action is checked before the noise draws
+        if type(a) is np.ndarray and a.dtype.char == "d" and a.shape == ns.shape:
+            if not math.isfinite(a @ a):
+                checks.check_action(a, env._ctrl_low, env._ctrl_high)
+            ns.act[:] = a
+        else:
+            ns.act[:] = checks.check_action(a, env._ctrl_low, env._ctrl_high)
         if ns.control:
             ns.ctrl_eps[:] = env.np_random.normal(size=ns.ctrl_eps.shape[0])
         if ns.torque:
             ns.noise[:] = env.np_random.normal(size=ns.noise.shape)
-    st, k, ea, es, reward, energy, joint, vel, soft, dist, _ = _ENV_STEP(ns.address, env._k, env._energy_abs,
+        a = None
+    # a float64 (nu,) array goes to the kernel as it is (copied there; a non-finite one refused before any change)
+    st, k, ea, es, reward, energy, joint, vel, soft, dist, _ = _ENV_STEP(ns.address, a, env._k, env._energy_abs,
                                                                          env._energy_sq)
+    if st == -3:  # not a C-contiguous float64 (nu,) buffer: check and convert it in Python
+        ns.act[:] = checks.check_action(action, env._ctrl_low, env._ctrl_high)
+        st, k, ea, es, reward, energy, joint, vel, soft, dist, _ = _ENV_STEP(ns.address, None, env._k,
+                                                                             env._energy_abs, env._energy_sq)
     if st < 0:
-        checks.check_action(a, env._ctrl_low, env._ctrl_high)  # a non-finite action: raises
+        checks.check_action(action, env._ctrl_low, env._ctrl_high)  # a non-finite action: raises
         raise RuntimeError(f"the native env step rejected the model's sizes (status {st})")
     env._k, env._energy_abs, env._energy_sq = k, ea, es
     obs = ns.obs.copy()
