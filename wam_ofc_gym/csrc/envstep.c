@@ -52,6 +52,7 @@ typedef struct {
     double* u;                 /* (nu,) the clipped torque, N m (output) */
     double* obs;               /* (obs_dim,) observation: (q, q_dot) and the phase written; target entries read */
     double* ee;                /* (3,) end-effector position after the step, m (output) */
+    double* obs_out;           /* (obs_dim,) a second copy of the observation, or NULL */
     const double* noise;       /* (frame_skip, nv) standard normal draws of the torque noise (torque_noise) */
     const double* torque_std;  /* (nv,) N m */
     const double* ctrl_eps;    /* (nu,) standard normal draw of the control noise (control_noise > 0) */
@@ -167,6 +168,7 @@ int wam_env_step(const wam_env* s, double* io) {
     memcpy(obs, s->qpos, (size_t)nq * sizeof(double));
     memcpy(obs + nq, s->qvel, (size_t)nv * sizeof(double));
     obs[s->obs_dim - 1] = (double)k / (double)s->horizon;
+    if (s->obs_out) memcpy(s->obs_out, obs, (size_t)s->obs_dim * sizeof(double));
     /* checks.fast_ok: no instability warning, and sum obs^2 <= r2 or sum w obs^2 <= 1 (a screen: a failure is
      * diagnosed by checks.divergence_reason in Python, so its summation order does not matter) */
     int ok = 1;

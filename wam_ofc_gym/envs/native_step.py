@@ -41,7 +41,7 @@ class _Env(ctypes.Structure):
     _fields_ = [(n, vp) for n in (
         "m", "d", "cd", "mj_step", "mj_kinematics", "qpos", "qvel", "ctrl", "qfrc_applied", "cd_qpos", "site_xpos",
         "warning", "bad_warning", "lo", "hi", "soft", "ctrl_low", "ctrl_high", "obs_weights", "act", "u", "obs", "ee",
-        "noise", "torque_std", "ctrl_eps", "motor_dof", "motor_gear")] + [
+        "obs_out", "noise", "torque_std", "ctrl_eps", "motor_dof", "motor_gear")] + [
         (n, f64) for n in ("control_noise", "c_e", "c_pb", "c_vb", "dt", "obs_r2")] + [
         (n, i32) for n in ("nq", "nv", "nu", "obs_dim", "target_at", "nwarning", "frame_skip", "horizon", "dot_fma",
                            "torque_noise")]
@@ -114,9 +114,13 @@ class NativeStep:
         c = env._step_constants
         nq, nv, nu, fs = m.nq, m.nv, m.nu, env.frame_skip
         self.obs = env._obs_buffer if obs is None else obs
+        no = self.obs.shape[0]
+        # the single env's outputs in one buffer, copied once per step: obs | ee_pos | torque | target_pos
+        self.out = np.zeros(no + 3 + nu + 3) if obs is None else None
+        self.views = (slice(0, no), slice(no, no + 3), slice(no + 3, no + 3 + nu), slice(no + 3 + nu, no + 6 + nu))
         self.act = np.zeros(nu) if act is None else act
-        self.u = np.zeros(nu) if u is None else u
-        self.ee = np.zeros(3) if ee is None else ee
+        self.u = (self.out[self.views[2]] if obs is None else np.zeros(nu)) if u is None else u
+        self.ee = (self.out[self.views[1]] if obs is None else np.zeros(3)) if ee is None else ee
         self.noise = np.zeros((fs, nv))
         self.ctrl_eps = np.zeros(nu)
         self.shape = (nu,)
@@ -132,7 +136,7 @@ class NativeStep:
             qfrc_applied=d.qfrc_applied.ctypes.data, warning=base, bad_warning=_BAD.ctypes.data,
             lo=_p(c.lo), hi=_p(c.hi), soft=_p(self._soft), ctrl_low=_p(env._ctrl_low),
             ctrl_high=_p(env._ctrl_high), obs_weights=_p(env._obs_weights), act=_p(self.act), u=_p(self.u),
-            obs=_p(self.obs), ee=_p(self.ee), noise=_p(self.noise), ctrl_eps=_p(self.ctrl_eps),
+            obs=_p(self.obs), ee=_p(self.ee), obs_out=None if self.out is None else _p(self.out), noise=_p(self.noise), ctrl_eps=_p(self.ctrl_eps),
             motor_dof=self._dof.ctypes.data, motor_gear=_p(self._gear), c_e=c.c_e, c_pb=c.c_pb, c_vb=c.c_vb,
             dt=m.opt.timestep, obs_r2=env._obs_r2, nq=nq, nv=nv, nu=nu, obs_dim=self.obs.shape[0],
             target_at=env.obs_slices["target_pos"].start, nwarning=warning.shape[0], frame_skip=fs,
@@ -154,6 +158,8 @@ class NativeStep:
         self.control = env._control_noise > 0
         self.noisy = self.torque or self.control
         self.cost, self.pert, self.std = env.cost, env._perturbations, env._torque_std  # the episode's key
+        if self.out is not None:
+            self.out[self.views[3]] = env.target.pos
         self.applies = not (env._perturbations.force_pulses or env._obstacle_on)
         self._episode_keep = (cd, std)
 
@@ -208,26 +214,28 @@ def step(env, ns: NativeStep, action):
         checks.check_action(action, env._ctrl_low, env._ctrl_high)  # a non-finite action: raises
         raise RuntimeError(f"the native env step rejected the model's sizes (status {st})")
     env._k, env._energy_abs, env._energy_sq = k, ea, es
-    obs = ns.obs.copy()
+    out = ns.out.copy()  # obs, ee_pos, torque, target_pos: views of one fresh array
+    v_obs, v_ee, v_u, v_target = ns.views
+    obs = out[v_obs]
     if st:
         env._diverged = checks.divergence_reason(env.model, env.data, obs, env._obs_bound, env.obs_slices,
                                                  env._mj_messages)
     diverged = env._diverged is not None
     if k >= env.horizon or diverged:
-        return _terminal(env, ns, obs, energy, joint, vel, soft, dist, diverged)
+        return _terminal(env, out, ns.views, energy, joint, vel, soft, dist, diverged)
     env._total_cost -= reward
     info = {
         "reward_energy": -energy, "reward_joint_limit": -joint, "reward_velocity_limit": -vel,
         "reward_soft_start_stop": -soft, "reward_position": _NEG_ZERO, "reward_velocity": _NEG_ZERO,
-        "reward_orientation": _NEG_ZERO, "ee_pos": ns.ee.copy(), "target_pos": env.target.pos.copy(),
-        "distance": dist, "torque": ns.u.copy(), "step_index": k, "contact_force": 0.0, "diverged": False,
+        "reward_orientation": _NEG_ZERO, "ee_pos": out[v_ee], "target_pos": out[v_target],
+        "distance": dist, "torque": out[v_u], "step_index": k, "contact_force": 0.0, "diverged": False,
     }
     if env.render_mode == "human":
         env.render()
     return obs, reward, False, False, info
 
 
-def _terminal(env, ns, obs, energy, joint, vel, soft, dist, diverged):
+def _terminal(env, out, views, energy, joint, vel, soft, dist, diverged):
     """The last step of an episode: the terminal cost (unless diverged) and the end-of-episode info."""
     from .stepping import end_of_episode
 
@@ -245,10 +253,10 @@ def _terminal(env, ns, obs, energy, joint, vel, soft, dist, diverged):
     info = {
         "reward_energy": energy, "reward_joint_limit": joint, "reward_velocity_limit": vel,
         "reward_soft_start_stop": soft, "reward_position": position, "reward_velocity": velocity,
-        "reward_orientation": orientation, "ee_pos": ns.ee.copy(), "target_pos": env.target.pos.copy(),
-        "distance": dist, "torque": ns.u.copy(), "step_index": env._k, "contact_force": 0.0, "diverged": diverged,
+        "reward_orientation": orientation, "ee_pos": out[views[1]], "target_pos": out[views[3]],
+        "distance": dist, "torque": out[views[2]], "step_index": env._k, "contact_force": 0.0, "diverged": diverged,
     }
     end_of_episode(env, info, diverged, stacklevel=5)
     if env.render_mode == "human":
         env.render()
-    return obs, reward, True, False, info
+    return out[views[0]], reward, True, False, info
