@@ -1,6 +1,8 @@
 """Loader of the optional native kernels (``wam_ofc_gym._native``, C sources in ``wam_ofc_gym/csrc``).
 
-The library is a plain shared object loaded with :mod:`ctypes` (calls release the GIL). Its kernels reach
+The library is a shared object loaded with :mod:`ctypes` (calls release the GIL); it is also an importable
+CPython module (``csrc/pyentry.c``) whose one function, ``env_step``, calls the env-step kernel of
+``csrc/envstep.c`` without ctypes' per-call argument conversion (:mod:`wam_ofc_gym.envs.native_step`). Its kernels reach
 MuJoCo only through the function pointers of :data:`MJ` (resolved from the ``libmujoco`` that the
 ``mujoco`` bindings ship and have already loaded) and the opaque ``MjModel._address`` / ``MjData._address``
 pointers, so no MuJoCo header is compiled in.

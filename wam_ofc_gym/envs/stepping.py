@@ -1,6 +1,10 @@
 """The step of :class:`~wam_ofc_gym.envs.reach.WamReachEnv`, lean (issue 10), and the pieces the batched
 :class:`~wam_ofc_gym.envs.vector.WamReachVectorEnv` shares with it.
 
+:func:`step` dispatches to the compiled step of :mod:`~wam_ofc_gym.envs.native_step` (``csrc/envstep.c``) when
+the library is built and the episode has no force pulse and no obstacle, else to :func:`_step` below, the Python
+step (also with ``WAM_OFC_NATIVE=0``); both give the same numbers.
+
 The numbers are bit for bit those of the straightforward implementation (``tests/data/env_reference.json``):
 the stage cost of :meth:`~wam_ofc_gym.cost.ReachCost.stage_values` is evaluated with the same floating-point
 operations in the same order, only with its constants folded once per env (:class:`StepConstants`: ``dt * w``
