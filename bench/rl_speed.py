@@ -27,7 +27,8 @@ from wam_ofc_gym.wrappers import RLEnvSpec  # noqa: E402
 
 
 def env_only(spec: RLEnvSpec, n_envs: int, decisions: int) -> float:
-    """Decisions/s of the vectorised training envs under random actions."""
+    """Decisions/s of the vectorised training envs (make_train_env's default, the native vector env) under random
+    actions."""
     venv = make_train_env(spec, n_envs, 0)
     venv.reset()
     rng = np.random.default_rng(0)
@@ -75,7 +76,7 @@ def main(argv=None):
             rate = env_only(spec, n_envs, a.decisions) if algo == "none" else learn_speed(algo, spec, n_envs, a.decisions, hp)
             print(json.dumps({
                 "bench": "rl_speed", "algo": algo, "env_id": "WamReach4-v0", "frame_skip": frame_skip, "n_envs": n_envs,
-                "vec_env": "dummy", "torch_threads": torch.get_num_threads(), "decisions_per_s": round(rate, 1),
+                "vec_env": "native", "torch_threads": torch.get_num_threads(), "decisions_per_s": round(rate, 1),
                 "plant_steps_per_s": round(rate * frame_skip, 1), "decisions_timed": a.decisions,
                 "net_arch": hp["algo"].get("policy_kwargs", {}).get("net_arch") if algo != "none" else None,
                 "batch_size": hp["algo"].get("batch_size") if algo != "none" else None,
