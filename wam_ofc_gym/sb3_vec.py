@@ -40,7 +40,13 @@ class Sb3VecEnv(VecEnv):
             if key.startswith("_"):
                 continue
             mask = infos.get("_" + key)
-            for i in range(n) if mask is None else np.flatnonzero(mask).tolist():
+            arms = range(n) if mask is None or mask.all() else np.flatnonzero(mask).tolist()
+            if isinstance(arr, np.ndarray) and arr.dtype != object:  # numbers: one conversion per key
+                values = arr.tolist() if arr.ndim == 1 else list(arr.copy())  # scalars, or rows of one copy
+                for i in arms:
+                    out[i][key] = values[i]
+                continue
+            for i in arms:
                 v = arr[i]
                 out[i][key] = v.copy() if isinstance(v, np.ndarray) else (v.item() if isinstance(v, np.generic) else v)
         return out
