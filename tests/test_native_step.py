@@ -92,12 +92,14 @@ def test_vector_env_numpy_path_bitwise_equals_single_envs(env_id, kwargs, monkey
 
 
 @needs_native
-def test_vector_env_takes_the_compiled_step():
-    vec = gym.make_vec("WamReach4-v0", num_envs=2, vectorization_mode="vector_entry_point")
+@pytest.mark.parametrize("kwargs, batched", [({}, True), ({"perturbations": {"torque_noise_std": 0.1}}, True),
+                                             ({"perturbations": {"obstacle": {"pos": (-0.1, 0.0, 0.66)}}}, False)])
+def test_vector_env_takes_the_compiled_step(kwargs, batched):
+    vec = gym.make_vec("WamReach4-v0", num_envs=2, vectorization_mode="vector_entry_point", **kwargs)
     vec.reset(seed=0)
     io = vec.unwrapped._native.io
     vec.step(np.zeros((2, 4)))
-    assert io[:, 0].tolist() == [1.0, 1.0]  # the kernel's step counters
+    assert io[:, 0].tolist() == ([1.0, 1.0] if batched else [0.0, 0.0])  # the kernel's step counters
     vec.close()
 
 

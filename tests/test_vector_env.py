@@ -229,3 +229,15 @@ def test_arm_access_seeds_and_closed_errors_as_sync_vector_env():
                 lambda: vec.get_attr("horizon")):
         with pytest.raises(RuntimeError, match="closed"):
             bad()
+
+
+@pytest.mark.parametrize("num_threads", [1, 2])
+def test_vector_env_noisy_arms_bitwise(num_threads):
+    """Torque and control noise (batched by the compiled step: per-arm draws) against SyncVectorEnv."""
+    noise = {"torque_noise_std": 0.3, "control_noise_std": 0.1}
+    options = [{"perturbations": noise}, None, {"perturbations": {"control_noise_std": 0.2}},
+               {"perturbations": {"torque_noise_std": 0.5}}]
+    run_pair("WamReach7-v0", {"frame_skip": 3, "horizon": 30}, 4, 25, seed=8, options=options,
+             num_threads=num_threads)
+    run_pair("WamReach4-v0", {"frame_skip": 1, "horizon": 20, "perturbations": noise}, 3, 45, seed=2,
+             num_threads=num_threads)

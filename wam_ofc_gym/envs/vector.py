@@ -10,7 +10,8 @@ rest (:mod:`~wam_ofc_gym.envs.vector_native`). Without the native library (or wi
 plant steps of all arms run in one loop around ``mujoco.mj_step`` (or on the pool) and the cost of all arms and
 plant steps at once in numpy, with the same floating-point operations as :mod:`~wam_ofc_gym.envs.stepping` (sums
 of squares via :func:`numpy.vecdot`, i.e. the BLAS ``ddot`` of the single env's ``a @ a``). Arms with force
-pulses or an obstacle in their episode take the single env's own ``step`` (as do noisy ones).
+pulses or an obstacle in their episode take the single env's own ``step`` (as do noisy ones without the native
+library; the compiled batch draws each noisy arm's noise with the single env's calls).
 
 Autoreset: Gymnasium 1.x ``AutoresetMode.NEXT_STEP`` (default: the step after a termination resets that arm,
 ignores its action and returns its reset observation and info, reward 0, ``terminated=False``) and
@@ -99,19 +100,20 @@ class WamReachVectorEnv(ArmsAccess, VectorEnv):
         self._autoreset = np.zeros(n, dtype=bool)
         self._pool = ThreadPoolExecutor(self.num_threads - 1) if self.num_threads > 1 else None
         self._slots = [self._slot(i) for i in range(n)]
+        # the compiled step of the plain arms (csrc/envstep.c), or the numpy one of _step_fast
+        self._native = vector_native.NativeBatch(self) if native_step.ENABLED else None
         for i in range(n):
             self._obs[i] = self.envs[i]._obs_buffer
             self._plain[i] = self._is_plain(self.envs[i])
-        # the compiled step of the plain arms (csrc/envstep.c), or the numpy one of _step_fast
-        self._native = vector_native.NativeBatch(self) if native_step.ENABLED else None
         self._all = np.arange(n)
         self._ones = np.ones(n, dtype=bool)
 
-    @staticmethod
-    def _is_plain(env) -> bool:
-        """The episode of ``env`` has no perturbation and no human rendering (the batched step applies)."""
-        return not (env._has_torque_noise or env._control_noise > 0 or env._perturbations.force_pulses
-                    or env._obstacle_on or env.render_mode == "human")
+    def _is_plain(self, env) -> bool:
+        """The batched step applies to the episode of ``env``: no force pulse, no obstacle, no human rendering,
+        and no torque or control noise unless the step is the compiled one (which draws it per arm)."""
+        if env._perturbations.force_pulses or env._obstacle_on or env.render_mode == "human":
+            return False
+        return self._native is not None or not (env._has_torque_noise or env._control_noise > 0)
 
     # ------------------------------------------------------------------ reset
     def _per_env(self, seed, options):

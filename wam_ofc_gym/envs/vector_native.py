@@ -1,4 +1,5 @@
-"""The compiled step of :class:`~wam_ofc_gym.envs.vector.WamReachVectorEnv`'s plain arms (issue 10): the kernel of
+"""The compiled step of :class:`~wam_ofc_gym.envs.vector.WamReachVectorEnv`'s batched arms (issue 10; torque and
+control noise included, drawn per arm before the C call with the single env's calls): the kernel of
 the single env (``csrc/envstep.c``, :mod:`~wam_ofc_gym.envs.native_step`) looped over the arms in C, one ctypes
 call per thread (ctypes releases the GIL, so ``num_threads`` threads step disjoint arms at once), the rest
 (terminal cost, divergence diagnosis, info arrays) batched in numpy with the single env's operations: every
@@ -36,12 +37,14 @@ class NativeBatch:
         self.all = np.arange(n, dtype=np.int32)
         self._fn = native_step._LIB.wam_env_step_batch
         self.target = venv.envs[0].obs_slices["target_pos"]
+        self.noisy = np.array([s.noisy for s in self.steps], dtype=bool)  # arms drawing torque / control noise
         for i, env in enumerate(venv.envs):
             self.io[i, :3] = env._k, env._energy_abs, env._energy_sq
 
     def episode(self, i: int, env) -> None:
         """Re-point arm i at its new episode's cost data and take its step count and sums (after its reset)."""
         self.steps[i].episode(env)
+        self.noisy[i] = self.steps[i].noisy
         self.io[i, :3] = env._k, env._energy_abs, env._energy_sq
 
     def _run(self, idx: np.ndarray, sink: list) -> None:
@@ -80,6 +83,13 @@ class NativeBatch:
         ilist = idx.tolist()
         fenvs = envs if every else [envs[i] for i in ilist]
         self.act[sel] = u_all[sel]
+        if self.noisy.any():  # the noisy arms' draws, in the single env's order (control noise, then torque noise)
+            for j in np.flatnonzero(self.noisy[sel]).tolist():
+                ns, rng = self.steps[ilist[j]], fenvs[j].np_random
+                if ns.control:
+                    ns.ctrl_eps[:] = rng.normal(size=ns.ctrl_eps.shape[0])
+                if ns.torque:
+                    ns.noise[:] = rng.normal(size=ns.noise.shape)
         self.plant(venv, self.all if every else idx.astype(np.int32))
         r = io[sel]
         st = r[:, IO_STATUS]
