@@ -241,3 +241,15 @@ def test_vector_env_noisy_arms_bitwise(num_threads):
              num_threads=num_threads)
     run_pair("WamReach4-v0", {"frame_skip": 1, "horizon": 20, "perturbations": noise}, 3, 45, seed=2,
              num_threads=num_threads)
+
+
+@pytest.mark.parametrize("num_threads", [1, 2])
+def test_vector_env_divergence_and_mujoco_message_bitwise(num_threads):
+    """An arm whose simulation blows up (MuJoCo's instability warning, its message folded into the reason) while
+    the others go on: the same reasons, flags and numbers as SyncVectorEnv; the message reaches its own arm."""
+    from wam_ofc_gym.envs.checks import DivergenceWarning
+
+    options = [None, {"perturbations": {"torque_noise_std": 1e9}}, None]
+    with pytest.warns(DivergenceWarning):
+        run_pair("WamReach7-v0", {"frame_skip": 2, "horizon": 20}, 3, 12, seed=0, options=options,
+                 num_threads=num_threads)
