@@ -114,6 +114,38 @@ static int warnings_total(const wam_env* s, int* first) {
     return seen;
 }
 
+/* The observation after the step: (q, q_dot) and the phase k / horizon into obs (and obs_out); returns the
+ * divergence screen of checks.fast_ok: no instability warning, and sum obs^2 <= r2 or sum w obs^2 <= 1 (a failure
+ * is diagnosed by checks.divergence_reason in Python, so the screen's summation order does not matter). */
+static int observe(const wam_env* s, int k) {
+    double* obs = s->obs;
+    memcpy(obs, s->qpos, (size_t)s->nq * sizeof(double));
+    memcpy(obs + s->nq, s->qvel, (size_t)s->nv * sizeof(double));
+    obs[s->obs_dim - 1] = (double)k / (double)s->horizon;
+    if (s->obs_out) memcpy(s->obs_out, obs, (size_t)s->obs_dim * sizeof(double));
+    for (int w = 0; w < 4; ++w)
+        if (s->warning[2 * s->bad_warning[w] + 1]) return 0;
+    double a = 0.0, b = 0.0;
+    for (int i = 0; i < s->obs_dim; ++i) {
+        a += obs[i] * obs[i];
+        b += obs[i] * (obs[i] * s->obs_weights[i]);
+    }
+    return (a <= s->obs_r2) || (b <= 1.0);
+}
+
+/* The end-effector position of the result (forward kinematics on the cost's MjData) into ee; returns its
+ * distance to the target (the observation's target entries), m. */
+static double end_effector(const wam_env* s) {
+    memcpy(s->cd_qpos, s->qpos, (size_t)s->nq * sizeof(double));
+    s->mj_kinematics(s->m, s->cd);
+    double diff[3];
+    for (int i = 0; i < 3; ++i) {
+        s->ee[i] = s->site_xpos[i];
+        diff[i] = s->ee[i] - s->obs[s->target_at + i];
+    }
+    return sqrt(ddot(3, diff, diff, s->dot_fma));
+}
+
 /* One env step (stepping._step's common case). io: WAM_IO_N doubles. Returns the status. */
 int wam_env_step(const wam_env* s, double* io) {
     const int nq = s->nq, nv = s->nv, nu = s->nu, nx = nq + nv, fused = s->dot_fma;
@@ -164,24 +196,7 @@ int wam_env_step(const wam_env* s, double* io) {
         energy_sq += sq_u * s->dt;
         k += 1;
     }
-    double* obs = s->obs;
-    memcpy(obs, s->qpos, (size_t)nq * sizeof(double));
-    memcpy(obs + nq, s->qvel, (size_t)nv * sizeof(double));
-    obs[s->obs_dim - 1] = (double)k / (double)s->horizon;
-    if (s->obs_out) memcpy(s->obs_out, obs, (size_t)s->obs_dim * sizeof(double));
-    /* checks.fast_ok: no instability warning, and sum obs^2 <= r2 or sum w obs^2 <= 1 (a screen: a failure is
-     * diagnosed by checks.divergence_reason in Python, so its summation order does not matter) */
-    int ok = 1;
-    for (int w = 0; w < 4; ++w)
-        if (s->warning[2 * s->bad_warning[w] + 1]) ok = 0;
-    if (ok) {
-        double a = 0.0, b = 0.0;
-        for (int i = 0; i < s->obs_dim; ++i) {
-            a += obs[i] * obs[i];
-            b += obs[i] * (obs[i] * s->obs_weights[i]);
-        }
-        ok = (a <= s->obs_r2) || (b <= 1.0);
-    }
+    const int ok = observe(s, k);
     /* reward = 0.0 + (-energy) + (-joint) + (-vel) + (-soft) + (-0.0) * 3, left to right (stepping._step) */
     double reward = 0.0 + -energy;
     reward = reward + -joint;
@@ -190,14 +205,7 @@ int wam_env_step(const wam_env* s, double* io) {
     reward = reward + -0.0;
     reward = reward + -0.0;
     reward = reward + -0.0;
-    /* the end-effector position of the result, from the cost's MjData */
-    memcpy(s->cd_qpos, s->qpos, (size_t)nq * sizeof(double));
-    s->mj_kinematics(s->m, s->cd);
-    double diff[3];
-    for (int i = 0; i < 3; ++i) {
-        s->ee[i] = s->site_xpos[i];
-        diff[i] = s->ee[i] - obs[s->target_at + i];
-    }
+    const double distance = end_effector(s);
     int warned1;
     warnings_total(s, &warned1);
     io[WAM_IO_K] = k;
@@ -209,7 +217,7 @@ int wam_env_step(const wam_env* s, double* io) {
     io[WAM_IO_JOINT] = joint;
     io[WAM_IO_VEL] = vel;
     io[WAM_IO_SOFT] = soft;
-    io[WAM_IO_DISTANCE] = sqrt(ddot(3, diff, diff, fused));
+    io[WAM_IO_DISTANCE] = distance;
     io[WAM_IO_MESSAGES] = warned1 - warned0;
     return ok ? 0 : 1;
 }
