@@ -209,3 +209,47 @@ def test_gymnasium_vector_wrappers_accept_it():
     np.testing.assert_array_equal(info["episode"]["l"], 5)
     np.testing.assert_array_equal(info["episode"]["r"], -info["total_cost"])  # the episode return is -(v*)
     vec.close()
+
+
+def test_arm_access_seeds_and_closed_errors_as_sync_vector_env():
+    vec = make(3, frame_skip=10)
+    ref = gym.vector.SyncVectorEnv([lambda: gym.make("WamReach4-v0", frame_skip=10) for _ in range(3)])
+    vec.reset(seed=3)
+    ref.reset(seed=3)
+    assert vec.np_random_seed == ref.np_random_seed == (3, 4, 5)
+    assert [g.bit_generator.state for g in vec.np_random] == [g.bit_generator.state for g in ref.np_random]
+    assert vec.get_attr("horizon") == ref.get_attr("horizon") == (800,) * 3
+    for x, y in zip(vec.call("gravity_compensation"), ref.call("gravity_compensation")):
+        same(x, y, "call")
+    with pytest.raises(NotImplementedError, match="set_attr"):
+        vec.set_attr("horizon", 100)
+    vec.close()
+    ref.close()
+    for bad in (lambda: vec.step(np.zeros((3, 4))), lambda: vec.reset(seed=0), vec.render,
+                lambda: vec.get_attr("horizon")):
+        with pytest.raises(RuntimeError, match="closed"):
+            bad()
+
+
+@pytest.mark.parametrize("num_threads", [1, 2])
+def test_vector_env_noisy_arms_bitwise(num_threads):
+    """Torque and control noise (batched by the compiled step: per-arm draws) against SyncVectorEnv."""
+    noise = {"torque_noise_std": 0.3, "control_noise_std": 0.1}
+    options = [{"perturbations": noise}, None, {"perturbations": {"control_noise_std": 0.2}},
+               {"perturbations": {"torque_noise_std": 0.5}}]
+    run_pair("WamReach7-v0", {"frame_skip": 3, "horizon": 30}, 4, 25, seed=8, options=options,
+             num_threads=num_threads)
+    run_pair("WamReach4-v0", {"frame_skip": 1, "horizon": 20, "perturbations": noise}, 3, 45, seed=2,
+             num_threads=num_threads)
+
+
+@pytest.mark.parametrize("num_threads", [1, 2])
+def test_vector_env_divergence_and_mujoco_message_bitwise(num_threads):
+    """An arm whose simulation blows up (MuJoCo's instability warning, its message folded into the reason) while
+    the others go on: the same reasons, flags and numbers as SyncVectorEnv; the message reaches its own arm."""
+    from wam_ofc_gym.envs.checks import DivergenceWarning
+
+    options = [None, {"perturbations": {"torque_noise_std": 1e9}}, None]
+    with pytest.warns(DivergenceWarning):
+        run_pair("WamReach7-v0", {"frame_skip": 2, "horizon": 20}, 3, 12, seed=0, options=options,
+                 num_threads=num_threads)

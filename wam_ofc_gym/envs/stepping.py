@@ -1,6 +1,10 @@
 """The step of :class:`~wam_ofc_gym.envs.reach.WamReachEnv`, lean (issue 10), and the pieces the batched
 :class:`~wam_ofc_gym.envs.vector.WamReachVectorEnv` shares with it.
 
+:func:`step` dispatches to the compiled step of :mod:`~wam_ofc_gym.envs.native_step` (``csrc/envstep.c``) when
+the library is built and the episode has no force pulse and no obstacle, else to :func:`_step` below, the Python
+step (also with ``WAM_OFC_NATIVE=0``); both give the same numbers.
+
 The numbers are bit for bit those of the straightforward implementation (``tests/data/env_reference.json``):
 the stage cost of :meth:`~wam_ofc_gym.cost.ReachCost.stage_values` is evaluated with the same floating-point
 operations in the same order, only with its constants folded once per env (:class:`StepConstants`: ``dt * w``
@@ -20,7 +24,7 @@ import numpy as np
 
 from .. import mjlog
 from ..tasks import ypr_error
-from . import checks
+from . import checks, native_step
 
 
 #: ``mj_getState`` signature of x = (q, q_dot).
@@ -76,6 +80,9 @@ def step(env, action):
     previous = getattr(local, "sink", None)
     local.sink = env._mj_messages
     try:
+        ns = native_step.for_env(env)
+        if ns is not None:  # the compiled step (csrc/envstep.c), same numbers
+            return native_step.step(env, ns, action)
         return _step(env, action)
     finally:
         local.sink = previous

@@ -4,11 +4,14 @@
 :class:`WamReachVectorEnv` holds ``num_envs`` :class:`~wam_ofc_gym.envs.reach.WamReachEnv` instances and uses their
 own ``MjModel`` / ``MjData``, costs and generators, so that each arm's numbers are bit for bit those of the single
 env (``tests/test_vector_env.py`` compares with ``SyncVectorEnv``). A step of arms whose episode has no
-perturbation (the default) runs the plant steps of all arms in one loop around ``mujoco.mj_step`` (or on a
-persistent pool of ``num_threads`` threads: ``mj_step`` releases the GIL) and the cost of all arms and plant steps at
-once in numpy, with the same floating-point operations as :mod:`~wam_ofc_gym.envs.stepping` (sums of squares via
-:func:`numpy.vecdot`, i.e. the BLAS ``ddot`` of the single env's ``a @ a``). Arms with perturbations in their
-episode (noise, pulses, an obstacle) take the single env's own ``step``.
+perturbation (the default) runs the single env's compiled step (``csrc/envstep.c``) over all arms in one C call
+(or one per thread of a persistent pool of ``num_threads`` threads; the calls release the GIL) and batches the
+rest (:mod:`~wam_ofc_gym.envs.vector_native`). Without the native library (or with ``WAM_OFC_NATIVE=0``) the
+plant steps of all arms run in one loop around ``mujoco.mj_step`` (or on the pool) and the cost of all arms and
+plant steps at once in numpy, with the same floating-point operations as :mod:`~wam_ofc_gym.envs.stepping` (sums
+of squares via :func:`numpy.vecdot`, i.e. the BLAS ``ddot`` of the single env's ``a @ a``). Arms with force
+pulses or an obstacle in their episode take the single env's own ``step`` (as do noisy ones without the native
+library; the compiled batch draws each noisy arm's noise with the single env's calls).
 
 Autoreset: Gymnasium 1.x ``AutoresetMode.NEXT_STEP`` (default: the step after a termination resets that arm,
 ignores its action and returns its reset observation and info, reward 0, ``terminated=False``) and
@@ -21,14 +24,14 @@ from concurrent.futures import ThreadPoolExecutor
 
 import mujoco
 import numpy as np
-from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from .. import mjlog
 from ..config import check_int
-from . import checks, episode, stepping
+from . import checks, episode, native_step, stepping, vector_native
 from .reach import WamReachEnv
+from .vector_api import ArmsAccess
 
 _W = checks.BAD_WARNINGS
 _X_SPEC = stepping.X_SPEC  # x = (q, q_dot)
@@ -36,14 +39,15 @@ _Q_SPEC = int(mujoco.mjtState.mjSTATE_QPOS)
 _MODES = (AutoresetMode.NEXT_STEP, AutoresetMode.DISABLED)
 
 
-class WamReachVectorEnv(VectorEnv):
+class WamReachVectorEnv(ArmsAccess, VectorEnv):
     """``num_envs`` WAM reaching arms stepped together.
 
     Args:
         num_envs: number of arms, >= 1.
-        num_threads: threads stepping the plants, 1..256 (default 1: on the 2-core test machine, quiet or
-            loaded, a second thread was slower, the GIL hand-offs of the per-arm calls costing more than the
-            ~5-10 us ``mj_step`` they overlap; ``bench/env_speed.py`` prints both).
+        num_threads: threads stepping the plants, 1..256 (default 1: on the shared 2-core test machine a second
+            thread was slower, with the Python loop and with the compiled batch alike: the pool's hand-off per
+            step costs more than the arm steps it overlaps on a loaded machine; ``bench/env_speed.py`` prints
+            both).
         autoreset_mode: ``AutoresetMode.NEXT_STEP`` (default) or ``AutoresetMode.DISABLED`` (or their strings).
         render_mode: as the single env (``render()`` returns one frame per arm).
         **env_kwargs: the kwargs of :class:`~wam_ofc_gym.envs.reach.WamReachEnv` (the same for every arm).
@@ -98,17 +102,21 @@ class WamReachVectorEnv(VectorEnv):
         self._plain = np.zeros(n, dtype=bool)  # episode without perturbations: the batched path
         self._autoreset = np.zeros(n, dtype=bool)
         self._pool = ThreadPoolExecutor(self.num_threads - 1) if self.num_threads > 1 else None
-        self._np_random, self._np_random_seed = None, None
         self._slots = [self._slot(i) for i in range(n)]
+        # the compiled step of the plain arms (csrc/envstep.c), or the numpy one of _step_fast
+        self._native = vector_native.NativeBatch(self) if native_step.ENABLED else None
         for i in range(n):
             self._obs[i] = self.envs[i]._obs_buffer
             self._plain[i] = self._is_plain(self.envs[i])
+        self._all = np.arange(n)
+        self._ones = np.ones(n, dtype=bool)
 
-    @staticmethod
-    def _is_plain(env) -> bool:
-        """The episode of ``env`` has no perturbation and no human rendering (the batched step applies)."""
-        return not (env._has_torque_noise or env._control_noise > 0 or env._perturbations.force_pulses
-                    or env._obstacle_on or env.render_mode == "human")
+    def _is_plain(self, env) -> bool:
+        """The batched step applies to the episode of ``env``: no force pulse, no obstacle, no human rendering,
+        and no torque or control noise unless the step is the compiled one (which draws it per arm)."""
+        if env._perturbations.force_pulses or env._obstacle_on or env.render_mode == "human":
+            return False
+        return self._native is not None or not (env._has_torque_noise or env._control_noise > 0)
 
     # ------------------------------------------------------------------ reset
     def _per_env(self, seed, options):
@@ -144,6 +152,7 @@ class WamReachVectorEnv(VectorEnv):
 
     def reset(self, *, seed=None, options=None):
         """Reset the arms (all, or those of ``options["reset_mask"]``); (obs (num_envs, obs_dim), info)."""
+        self._check_open()
         seeds, per, mask = self._per_env(seed, options)
         for i in np.flatnonzero(mask):  # check every arm's episode before any arm changes
             env = self.envs[i]
@@ -156,8 +165,6 @@ class WamReachVectorEnv(VectorEnv):
                 raise type(err)(f"env {i}: {err}") from err
             finally:
                 episode.rng_restore(env, saved)
-        if seed is not None and mask.all():
-            self._np_random, self._np_random_seed = seeding.np_random(seeds[0])
         infos: dict = {}
         for i in np.flatnonzero(mask):
             self._reset_one(i, infos, seed=seeds[i], options=per[i])
@@ -170,6 +177,8 @@ class WamReachVectorEnv(VectorEnv):
         self._obs[i] = obs
         self._plain[i] = self._is_plain(env)
         self._slots[i] = self._slot(i)
+        if self._native is not None:
+            self._native.episode(i, env)
         self._add_info(infos, info, i)
 
     # ------------------------------------------------------------------ step
@@ -181,9 +190,8 @@ class WamReachVectorEnv(VectorEnv):
             raise ValueError(f"actions must have shape {self.action_space.shape} (num_envs, nu) of joint torques, "
                              f"N m, got {a.shape}")
         a = a.astype(np.float64, copy=False)
-        ok = np.isfinite(a).all(axis=1)
-        if not ok.all():
-            i = int(np.flatnonzero(~ok)[0])
+        if not np.isfinite(a).all():
+            i = int(np.flatnonzero(~np.isfinite(a).all(axis=1))[0])
             raise ValueError(f"actions of env {i} contain NaN or inf: {a[i].tolist()}")
         return np.minimum(np.maximum(a, self._low), self._high)
 
@@ -221,6 +229,7 @@ class WamReachVectorEnv(VectorEnv):
 
     def step(self, actions):
         """Step every arm with its row of ``actions`` (num_envs, nu), N m; Gymnasium's batched 5-tuple."""
+        self._check_open()
         u_all = self._check_actions(actions)
         n, envs = self.num_envs, self.envs
         if self.autoreset_mode == AutoresetMode.DISABLED and self._autoreset.any():
@@ -230,14 +239,18 @@ class WamReachVectorEnv(VectorEnv):
         rewards = np.zeros(n)
         terms = np.zeros(n, dtype=bool)
         resetting = self._autoreset.copy()
-        fast = np.flatnonzero(self._plain & ~resetting)
-        if len(fast):
+        common = self._plain.all() and not resetting.any()  # every arm plain, none resetting
+        fast = self._all if common else np.flatnonzero(self._plain & ~resetting)
+        if len(fast) and self._native is not None:
+            self._native.step(self, fast, u_all, rewards, terms, infos)
+        elif len(fast):
             self._step_fast(fast, u_all, rewards, terms, infos)
-        for i in np.flatnonzero(~self._plain & ~resetting).tolist():
-            self._obs[i], rewards[i], terms[i], _, info = envs[i].step(u_all[i])
-            self._add_info(infos, info, i)
-        for i in np.flatnonzero(resetting):
-            self._reset_one(i, infos)
+        if not common:
+            for i in np.flatnonzero(~self._plain & ~resetting).tolist():
+                self._obs[i], rewards[i], terms[i], _, info = envs[i].step(u_all[i])
+                self._add_info(infos, info, i)
+            for i in np.flatnonzero(resetting):
+                self._reset_one(i, infos)
         self._autoreset = terms.copy()
         return self._obs.copy(), rewards, terms, np.zeros(n, dtype=bool), infos
 
@@ -323,26 +336,32 @@ class WamReachVectorEnv(VectorEnv):
             "reward_orientation": terms_[6], "ee_pos": ee, "target_pos": tpos, "distance": dist,
             "torque": U, "step_index": k1, "contact_force": np.zeros(nb), "diverged": diverged,
         }
-        if nb == n:  # every arm: the arrays are the info
-            for key, v in values.items():
-                infos[key] = v
-                infos["_" + key] = np.ones(n, dtype=bool)
-        else:
-            for key, v in values.items():
-                arr = np.zeros((n,) + v.shape[1:], dtype=v.dtype)
-                arr[idx] = v
-                mask = np.zeros(n, dtype=bool)
-                mask[idx] = True
-                infos[key], infos["_" + key] = arr, mask
+        self._put_info(infos, values, idx)
         for r in (np.flatnonzero(terminated).tolist() if terminated.any() else []):
             info = {"distance": float(dist[r])}
             stepping.end_of_episode(fenvs[r], info, bool(diverged[r]), stacklevel=3)
             del info["distance"]
             self._add_info(infos, info, ilist[r])
 
+    def _put_info(self, infos: dict, values: dict, idx: np.ndarray) -> None:
+        """Gymnasium's vector info of the arms ``idx`` from per-key arrays over them (``values``)."""
+        n = self.num_envs
+        if len(idx) == n:  # every arm: the arrays are the info
+            for key, v in values.items():
+                infos[key] = v
+                infos["_" + key] = self._ones.copy()
+        else:
+            mask = np.zeros(n, dtype=bool)
+            mask[idx] = True
+            for key, v in values.items():
+                arr = np.zeros((n,) + v.shape[1:], dtype=v.dtype)
+                arr[idx] = v
+                infos[key], infos["_" + key] = arr, mask.copy()
+
     # ------------------------------------------------------------------ rendering, closing
     def render(self):
         """One frame per arm (a tuple), as ``SyncVectorEnv``; ``None`` entries without a render mode."""
+        self._check_open()
         return tuple(env.render() for env in self.envs)
 
     def close_extras(self, **kwargs) -> None:
