@@ -118,3 +118,40 @@ def test_refinement_picks_entries_much_dearer_than_a_neighbour():
     results[0]["converged"] = False  # unconverged entries are no neighbours
     refine = _refine_jobs(jobs, results)
     assert [j["index"] for j in refine] == [1] and np.array_equal(refine[0]["us_init"], results[2]["us"])
+
+
+def test_build_stores_each_job_and_a_rerun_resumes(tmp_path, monkeypatch):
+    import wam_ofc_gym.library as L
+
+    real, calls = L.solve_job, []
+
+    def failing(job):  # an interrupted build: the solve of target 1 dies, the others finish and are stored
+        if job["index"] == 1:
+            raise RuntimeError("worker lost")
+        calls.append(job["index"])
+        return real(job)
+
+    store = tmp_path / "lib.jobs"
+    monkeypatch.setattr(L, "solve_job", failing)
+    with pytest.raises(RuntimeError, match="library-WamReach4-v0-5-1"):
+        build_library("WamReach4-v0", 3, seed=5, workers=0, progress=False, store=store)
+    assert sorted(calls) == [0, 2] and sorted(p.name for p in store.iterdir()) == [
+        "library-WamReach4-v0-5-0.npz", "library-WamReach4-v0-5-2.npz"]
+
+    def counting(job):
+        calls.append(job["index"])
+        return real(job)
+
+    calls.clear()
+    monkeypatch.setattr(L, "solve_job", counting)
+    lib, info = build_library("WamReach4-v0", 3, seed=5, workers=0, progress=False, store=store)
+    n_refine = len(calls) - 1
+    assert calls[:1] == [1] and info["resumed"] == 2  # only the lost job is solved again (then any refinement)
+    (store / "library-WamReach4-v0-5-2.npz").write_bytes(b"torn")  # an unreadable part is solved again
+    calls.clear()
+    again, info2 = build_library("WamReach4-v0", 3, seed=5, workers=0, progress=False, store=store)
+    assert calls == [2] and info2["resumed"] == 2 + n_refine  # the refinement jobs were stored too
+    monkeypatch.setattr(L, "solve_job", real)
+    fresh, _ = build_library("WamReach4-v0", 3, seed=5, workers=0, progress=False)
+    for lib_ in (lib, again):
+        assert len(lib_) == len(fresh) and all(np.array_equal(a[3], b[3]) for a, b in zip(lib_.entries, fresh.entries))

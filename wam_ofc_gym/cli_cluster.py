@@ -38,13 +38,18 @@ def cmd_sweep(a) -> int:
     return 0
 
 
+def library_store(out) -> str:
+    """Where ``wam-ofc library build --out LIB.npz`` stores each finished job (``LIB.jobs/``), for resume."""
+    return str(out)[: -len(".npz")] + ".jobs"
+
+
 def cmd_library_build(a) -> int:
     from .library import build_library
 
     out = a.out if str(a.out).endswith(".npz") else f"{a.out}.npz"
     _check_output(out, "--out")
     lib, info = build_library(a.env, a.targets, seed=a.seed, workers=a.workers, scheduler=a.scheduler,
-                              progress=not a.no_progress)
+                              progress=not a.no_progress, store=library_store(out))
     if len(lib) == 0:
         raise CliError(f"none of the {a.targets} solves converged; no library written")
     path = lib.save(out)
@@ -65,7 +70,8 @@ def add_cluster_commands(sub) -> None:
         "build", help="solve N random reaches (on Dask) and save them as an initialisation library (.npz)")
     lb.add_argument("--env", type=_env_id, default="WamReach4-v0", help="env id (default: WamReach4-v0)")
     lb.add_argument("--targets", type=_positive_int, required=True, help="number of random targets to solve")
-    lb.add_argument("--out", required=True, help="library file (.npz)")
+    lb.add_argument("--out", required=True, help="library file (.npz); each finished solve is also stored in "
+                    "LIB.jobs/, and rerunning the same command skips the solves stored there (resume)")
     lb.add_argument("--seed", type=_seed, default=0, help="seed of the target draws (default 0)")
     where_args(lb)
     lb.add_argument("--no-progress", action="store_true", help="no progress bar")

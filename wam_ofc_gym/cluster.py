@@ -21,6 +21,7 @@ Dask (``dask.distributed``) is the ``[cluster]`` extra: ``pip install -e ".[clus
 
 from __future__ import annotations
 
+import math
 import os
 import time
 from collections.abc import Callable, Sequence
@@ -57,6 +58,13 @@ def _import_distributed():
     return distributed
 
 
+def timed_call(fn: Callable, job):
+    """``(fn(job), seconds)``: the job's result and its wall time where it ran (a worker or this process)."""
+    t0 = time.perf_counter()
+    res = fn(job)
+    return res, time.perf_counter() - t0
+
+
 def _dashboard(client) -> str | None:
     try:
         if "dashboard" in client.scheduler_info().get("services", {}):
@@ -77,6 +85,7 @@ def run_jobs(
     progress: bool = True,
     desc: str = "jobs",
     log: Callable[[str], None] = print,
+    priorities: Sequence[float] | None = None,
 ) -> dict:
     """Run ``fn(job)`` for every job and call ``on_result(job, result)`` here as each one finishes.
 
@@ -88,9 +97,14 @@ def run_jobs(
         workers, scheduler: where to run (:func:`check_where`; module docstring).
         progress: a tqdm progress bar over the jobs (with an ETA).
         desc: the bar's label. log: where the dashboard address and the cluster's size are reported.
+        priorities: one number per job (e.g. its expected duration, for a longest-first schedule): on Dask the
+            jobs are then handed out highest first, one per worker thread at a time, so a free worker always
+            takes the highest waiting one. Serially the jobs run in the given order. ``None``: all submitted
+            at once, in the given order, placed by Dask.
 
     Returns:
-        ``{"jobs": n, "wall_s": s, "where": "serial" | "local:N" | address, "dashboard": link or None}``.
+        ``{"jobs": n, "wall_s": s, "where": "serial" | "local:N" | address, "dashboard": link or None,
+        "durations": {key: s}}`` (each finished job's wall time where it ran).
 
     Raises:
         RuntimeError: a job raised (the others still finish and are stored first); the message names the
@@ -105,13 +119,16 @@ def run_jobs(
         from tqdm.auto import tqdm
 
         bar = tqdm(total=len(jobs), desc=desc, unit="job")
+    if priorities is not None and (len(priorities) != len(jobs) or not all(map(math.isfinite, priorities))):
+        raise ValueError(f"priorities must be {len(jobs)} finite numbers, got {len(priorities)}")
     failed: list[tuple[str, BaseException]] = []
-    info = {"jobs": len(jobs), "where": "serial", "dashboard": None}
+    durations: dict = {}
+    info = {"jobs": len(jobs), "where": "serial", "dashboard": None, "durations": durations}
     try:
         if scheduler is None and workers == 0:
             for key, job in zip(keys, jobs):
                 try:
-                    res = fn(job)
+                    res, durations[key] = timed_call(fn, job)
                 except Exception as e:  # noqa: BLE001 - reported below with the job's key
                     failed.append((key, e))
                 else:
@@ -133,10 +150,26 @@ def run_jobs(
                     if info["dashboard"]:
                         log(f"Dask dashboard: {info['dashboard']}")
                     by_key = dict(zip(keys, jobs))
-                    futures = client.map(fn, list(jobs), key=list(keys), pure=False)
-                    for fut in distributed.as_completed(futures):
+                    if priorities is None:  # all at once: Dask places them (ties run in submission order)
+                        order, limit = list(range(len(jobs))), len(jobs)
+                    else:  # highest first, one per worker thread at a time: a greedy longest-first schedule
+                        order = sorted(range(len(jobs)), key=lambda i: -priorities[i])
+                        limit = None
+                    pending = iter(order)
+                    ac = distributed.as_completed()
+
+                    def top_up():
+                        cap = limit if limit is not None else max(1, sum(client.nthreads().values()))
+                        while ac.count() < cap:
+                            i = next(pending, None)
+                            if i is None:
+                                return
+                            ac.add(client.submit(timed_call, fn, jobs[i], key=keys[i], pure=False))
+
+                    top_up()
+                    for fut in ac:
                         try:
-                            res = fut.result()
+                            res, durations[fut.key] = fut.result()
                         except Exception as e:  # noqa: BLE001
                             failed.append((fut.key, e))
                         else:
@@ -144,6 +177,7 @@ def run_jobs(
                         fut.release()
                         if bar is not None:
                             bar.update(1)
+                        top_up()
             finally:
                 if cluster is not None:
                     cluster.close()

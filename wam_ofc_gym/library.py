@@ -17,8 +17,10 @@ and checks version, shapes, finiteness and rotations.
 
 from __future__ import annotations
 
+import hashlib
 import io
 import json
+import zipfile
 from pathlib import Path
 
 import numpy as np
@@ -92,45 +94,51 @@ def sample_targets(env_id: str, n: int, seed: int) -> list:
 
 
 def build_library(env_id: str, n: int, *, seed: int = 0, workers: int | None = 0, scheduler: str | None = None,
-                  progress: bool = True, log=print) -> tuple[InitLibrary, dict]:
+                  progress: bool = True, log=print, store=None) -> tuple[InitLibrary, dict]:
     """Solve ``n`` random reaches of ``env_id`` (module docstring) and return ``(library, info)``.
 
     Entries are in draw order whatever order the jobs finish in; unconverged solves are left out
     (``info["unconverged"]`` counts them). A refinement pass (:data:`REFINE_RATIO`) then re-solves, also as
     jobs, the entries much dearer than a neighbour from that neighbour's controls and keeps the cheaper plan
     (``info["refined"]`` counts the replaced entries). ``info`` also has ``env_id``, ``model``, ``N``, ``dt``, ``wall_s``,
-    ``where`` and the median solve time ``median_solve_s``.
+    ``where``, the median solve time ``median_solve_s`` and ``resumed`` (jobs found in ``store``).
+
+    ``store``: a directory (created) where each finished job is written atomically as it finishes
+    (``<key>.npz``, plain arrays); a rerun with the same arguments and store skips the jobs stored there
+    (resume after an interruption). ``None``: nothing stored.
     """
     import gymnasium as gym
 
     from . import ENV_IDS
-    from .cluster import check_where, run_jobs
+    from .cluster import check_where
     from .policies.ilqg import ILQGPolicy, model_fingerprint
 
     if env_id not in ENV_IDS:
         raise ValueError(f"unknown env id {env_id!r}; allowed: {list(ENV_IDS)}")
     check_where(workers, scheduler)
     targets = sample_targets(env_id, n, seed)
+    env = gym.make(env_id)
+    model = model_fingerprint(env.unwrapped.model)
     jobs = [{"env_id": env_id, "target": t, "index": i} for i, t in enumerate(targets)]
     results: dict = {}
     n_refined = 0
-    info = run_jobs(solve_job, jobs, keys=[f"library-{env_id}-{seed}-{i}" for i in range(len(jobs))],
-                    on_result=lambda job, res: results.__setitem__(job["index"], res), workers=workers,
-                    scheduler=scheduler, progress=progress, desc="library", log=log)
+    info, resumed = _run_stored(jobs, [f"library-{env_id}-{seed}-{i}" for i in range(len(jobs))], results, store,
+                                model, dict(workers=workers, scheduler=scheduler, progress=progress, desc="library",
+                                            log=log))
     refine = _refine_jobs(jobs, results)
     if refine:
         better: dict = {}
-        run_jobs(solve_job, refine, keys=[f"library-{env_id}-{seed}-{j['index']}-refine" for j in refine],
-                 on_result=lambda job, res: better.__setitem__(job["index"], res), workers=workers,
-                 scheduler=scheduler, progress=progress, desc="library refine", log=log)
+        _, r_resumed = _run_stored(refine, [f"library-{env_id}-{seed}-{j['index']}-refine" for j in refine], better,
+                                   store, model, dict(workers=workers, scheduler=scheduler, progress=progress,
+                                                      desc="library refine", log=log))
+        resumed += r_resumed
         for i, r in better.items():
             if r["converged"] and r["cost"] < results[i]["cost"]:
                 results[i] = r
                 n_refined += 1
-    env = gym.make(env_id)
     pol = ILQGPolicy(env)
     lib = InitLibrary()
-    lib.meta = {"env_id": env_id, "model": model_fingerprint(env.unwrapped.model), "N": pol.N, "dt": pol.plan_dt}
+    lib.meta = {"env_id": env_id, "model": model, "N": pol.N, "dt": pol.plan_dt}
     env.close()
     bad = 0
     for i, t in enumerate(targets):
@@ -141,9 +149,64 @@ def build_library(env_id: str, n: int, *, seed: int = 0, workers: int | None = 0
         tg = Target(pos=np.asarray(t if isinstance(t, list) else t["pos"], dtype=float),
                     rot=None if isinstance(t, list) else np.asarray(t["rot"], dtype=float))
         lib.add(tg, r["x0"], r["us"], pol.plan_dt, cost=r["cost"])
-    info = {**lib.meta, "count": len(lib), "unconverged": bad, "refined": n_refined, "wall_s": info["wall_s"], "where": info["where"],
+    info = {**lib.meta, "count": len(lib), "unconverged": bad, "refined": n_refined, "wall_s": info["wall_s"], "where": info["where"], "resumed": resumed,
             "median_solve_s": float(np.median([r["solve_time"] for r in results.values()]))}
     return lib, info
+
+
+_PART_KEYS = ("x0", "us", "cost", "converged", "iterations", "solve_time")
+
+
+def _part_job(job: dict, model: str) -> str:
+    """What a stored job answers (compared on resume): the job without its warm start, the warm start's
+    checksum, and the plant model's fingerprint."""
+    spec = {k: v for k, v in job.items() if k != "us_init"}
+    if job.get("us_init") is not None:
+        spec["us_init_sha"] = hashlib.sha256(np.ascontiguousarray(job["us_init"], dtype=float).tobytes()).hexdigest()
+    return json.dumps({"job": spec, "model": model}, sort_keys=True)
+
+
+def _load_part(path: Path, job: dict, model: str) -> dict | None:
+    """The stored result of ``job`` at ``path``, or ``None`` (absent, unreadable, or another job's)."""
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            if str(z["job"]) != _part_job(job, model):
+                return None
+            r = {k: z[k] for k in _PART_KEYS}
+    except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile):
+        return None
+    return {"x0": r["x0"], "us": r["us"], "cost": float(r["cost"]), "converged": bool(r["converged"]),
+            "iterations": int(r["iterations"]), "solve_time": float(r["solve_time"])}
+
+
+def _run_stored(jobs: list, keys: list, results: dict, store, model: str, where: dict) -> tuple[dict, int]:
+    """Run the ``jobs`` not already in ``store`` (:func:`build_library`), storing each as it finishes; fills
+    ``results[job["index"]]``; returns ``(run_jobs info, number of jobs found stored)``."""
+    from .cluster import run_jobs
+
+    paths = {}
+    todo, todo_keys = [], []
+    if store is not None:
+        Path(store).mkdir(parents=True, exist_ok=True)
+    for job, key in zip(jobs, keys):
+        paths[job["index"]] = None if store is None else Path(store) / f"{key}.npz"
+        res = None if store is None else _load_part(paths[job["index"]], job, model)
+        if res is None:
+            todo.append(job)
+            todo_keys.append(key)
+        else:
+            results[job["index"]] = res
+
+    def keep(job, res):
+        results[job["index"]] = res
+        if store is not None:
+            buf = io.BytesIO()
+            np.savez_compressed(buf, job=np.array(_part_job(job, model)), **{k: np.asarray(res[k]) for k in _PART_KEYS})
+            with atomic_open(paths[job["index"]], "wb") as f:
+                f.write(buf.getvalue())
+
+    info = run_jobs(solve_job, todo, keys=todo_keys, on_result=keep, **where)
+    return info, len(jobs) - len(todo)
 
 
 def _refine_jobs(jobs: list, results: dict) -> list:

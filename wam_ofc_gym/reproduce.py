@@ -333,6 +333,10 @@ def reproduce(
     where = run_jobs(run_job, jobs, keys=keys, on_result=keep_result, workers=workers, scheduler=scheduler,
                      progress=progress, desc="reproduce")
     results["meta"]["where"] = where["where"]
+    atomic_write_text(out / "job_times.json", json.dumps({"where": where["where"], "wall_s": where["wall_s"],
+                                                          "loadavg_1min": os.getloadavg()[0],
+                                                          "job_s": {k: where["durations"].get(k) for k in keys}},
+                                                         indent=1))
     keep: dict = {}
     for job, key in zip(jobs, keys):  # assembled in the serial order, whatever order the jobs finished in
         if job["kind"] != "task":
