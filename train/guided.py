@@ -49,6 +49,11 @@ class Args(TrainArgs):
 
     n_targets: int = 64
     """random training targets with one ILQG plan each"""
+    workers: int | None = None
+    """plan the targets on a Dask LocalCluster of N processes (default: the core count when Dask, the [cluster]
+    extra, is installed, else serially; 0: serially in this process); the plans are the same either way"""
+    scheduler: str | None = None
+    """plan the targets on an existing Dask cluster, tcp://HOST:PORT (instead of --workers)"""
     dagger_rounds: int = 5
     """rounds of data collection (round 0: teacher rollouts; then student rollouts labelled by the teacher)"""
     episodes_per_target: int = 2
@@ -94,15 +99,21 @@ class Teacher:
         n_targets: number of targets, drawn from the training box
             (:data:`~wam_ofc_gym.tasks.RANDOM_TARGET_BOX`) with ``rng``.
         rng: the run's seeded generator.
+        workers, scheduler: where the plans are solved (:func:`wam_ofc_gym.cluster.run_jobs`): ``workers=0``
+            serially here, ``N`` a Dask LocalCluster of N processes, ``scheduler`` an existing Dask cluster
+            (each plan is one :func:`~wam_ofc_gym.library.plan_job`; the plans are the same everywhere).
 
     Attributes:
-        targets: (n_targets, 3) target positions, m. plan_costs: the plans' costs on the internal model.
+        targets: (n_targets, 3) target positions, m. plans: their
+            :class:`~wam_ofc_gym.policies.ilqg.Plan`. plan_costs: the plans' costs on the internal model.
         low, high: (nu,) the agent's torque box about g(q), N m.
     """
 
-    def __init__(self, spec, n_targets: int, rng: np.random.Generator):
+    def __init__(self, spec, n_targets: int, rng: np.random.Generator, *, workers: int | None = 0,
+                 scheduler: str | None = None):
         import gymnasium as gym
 
+        from wam_ofc_gym.library import install_plan, plan_targets
         from wam_ofc_gym.policies.ilqg import ILQGPolicy
         from wam_ofc_gym.rollout import trial_perturbations
         from wam_ofc_gym.tasks import random_positions
@@ -114,13 +125,16 @@ class Teacher:
         self.perturbations = trial_perturbations(u.model.nu)
         plan_dt = spec.frame_skip * float(u.model.opt.timestep)
         coarse = plan_dt * max(1, int(round(0.04 / plan_dt)))
-        self.policy = ILQGPolicy(self.env, multires=True, coarse_dt=coarse, init="library",
-                                 cache_size=len(self.targets) + 1)
-        self.plan_costs = []
-        for t in self.targets:  # plan every target once (nominal start q0)
-            obs, info = self.env.reset(seed=0, options={"target": t})
-            self.policy.reset(obs, info)
-            self.plan_costs.append(self.policy.plan.cost)
+        options = {"multires": True, "coarse_dt": coarse}
+        self.policy = ILQGPolicy(self.env, cache_size=len(self.targets) + 1, **options)
+        # every target planned once from the nominal start q0, each an independent job (the same plans serially
+        # and on any Dask cluster)
+        plans = plan_targets(spec.env_id, self.targets.tolist(), make={"frame_skip": spec.frame_skip},
+                             policy=options, workers=workers, scheduler=scheduler)
+        for plan in plans:
+            install_plan(self.policy, plan)
+        self.plans = plans
+        self.plan_costs = [p.cost for p in plans]
 
     def _g(self, obs: np.ndarray) -> np.ndarray:
         u = self.env.unwrapped
@@ -160,6 +174,22 @@ class Teacher:
         return unscale_action(a, self.low, self.high) + self._g(obs)
 
 
+def teacher_where(workers: int | None, scheduler: str | None) -> dict:
+    """The teacher's ``workers`` / ``scheduler`` (:class:`Teacher`) from ``--workers`` / ``--scheduler``:
+    ``workers=None`` is the core count when Dask is installed, else 0 (serial)."""
+    import importlib.util
+
+    from wam_ofc_gym.cluster import check_where
+
+    if scheduler is not None:
+        return dict(zip(("workers", "scheduler"), check_where(workers, scheduler)))
+    if workers is None and importlib.util.find_spec("distributed") is None:
+        print("Dask is not installed: planning the teacher's targets serially", flush=True)
+        workers = 0
+    workers, _ = check_where(workers, None)
+    return {"workers": workers, "scheduler": None}
+
+
 def _fit(params, loss_fn, n: int, epochs: int, batch: int, lr: float, seed: int) -> float:
     """Adam on ``loss_fn(index tensor)`` over ``epochs`` shuffled passes of ``n`` samples; final mean loss."""
     import torch
@@ -184,12 +214,14 @@ def _fit(params, loss_fn, n: int, epochs: int, batch: int, lr: float, seed: int)
 def make_pretrain(args: Args):
     """The ``pretrain`` hook of :func:`train.common.train`: teacher, DAgger, critic fit; returns its stats."""
 
+    where = teacher_where(args.workers, args.scheduler)  # checked before any training
+
     def pretrain(model, spec, run: Path) -> dict:
         import torch
 
         rng = np.random.default_rng(args.seed)
         t0 = time.time()
-        teacher = Teacher(spec, args.n_targets, rng)
+        teacher = Teacher(spec, args.n_targets, rng, **where)
         targets = teacher.targets
         t_plan = time.time() - t0
         policy = model.policy

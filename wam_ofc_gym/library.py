@@ -39,14 +39,7 @@ def solve_job(job: dict) -> dict:
     """One library job: the default ILQG plan from the nominal start of ``job["env_id"]`` to ``job["target"]``
     (an xyz list, m, or ``{"pos", "rot"}``). Returns ``{"x0" (nx,), "us" (N, nu) N m, "cost", "converged",
     "iterations", "solve_time" s}``; depends on the job alone."""
-    import gymnasium as gym
-
-    from .policies.ilqg import ILQGPolicy
-
-    if job["env_id"] not in _POLICIES:  # one env and planner per worker process (a plan depends on its task only)
-        env = gym.make(job["env_id"])
-        _POLICIES[job["env_id"]] = (env, ILQGPolicy(env, cache_size=1))
-    env, pol = _POLICIES[job["env_id"]]
+    env, pol = _planner(job["env_id"])
     obs, info = env.reset(seed=0, options={"target": job["target"]})
     if job.get("us_init") is not None:  # the refinement pass: a warm solve from a neighbour's controls
         import time
@@ -74,6 +67,68 @@ REFINE_RATIO = 0.8
 
 
 _POLICIES: dict = {}
+
+
+def _planner(env_id: str, make: dict | None = None, policy: dict | None = None):
+    """``(env, ILQGPolicy)`` of ``gym.make(env_id, **make)`` and ``ILQGPolicy(env, **policy)``, one per worker
+    process and arguments (a plan depends on its task only; the policy's cache holds one plan)."""
+    import gymnasium as gym
+
+    from .policies.ilqg import ILQGPolicy
+
+    key = json.dumps([env_id, make or {}, policy or {}], sort_keys=True)
+    if key not in _POLICIES:
+        env = gym.make(env_id, **(make or {}))
+        _POLICIES[key] = (env, ILQGPolicy(env, cache_size=1, **(policy or {})))
+    return _POLICIES[key]
+
+
+def plan_job(job: dict) -> dict:
+    """One plan of :func:`plan_targets`: ``ILQGPolicy(gym.make(job["env_id"], **job["make"]), **job["policy"])``
+    reset on ``job["target"]`` (xyz list, m, or ``{"pos", "rot"}``) from the nominal start. Returns the plan's
+    arrays ``x0`` (nx,), ``xs`` (N+1, nx), ``us`` (N, nu) N m, ``K`` (N, nu, nx), its target ``pos`` (3,) m and
+    ``rot`` ((3, 3) or None), ``dt`` s, ``cost`` and ``stats``; depends on the job alone."""
+    env, pol = _planner(job["env_id"], job.get("make"), job.get("policy"))
+    obs, info = env.reset(seed=0, options={"target": job["target"]})
+    pol.reset(obs, info)
+    p = pol.plan
+    return {"x0": p.x0, "xs": p.xs, "us": p.us, "K": p.K, "pos": p.target.pos, "rot": p.target.rot, "dt": p.dt,
+            "cost": float(p.cost), "stats": dict(p.stats)}
+
+
+def plan_targets(env_id: str, targets: list, *, make: dict | None = None, policy: dict | None = None,
+                 workers: int | None = 0, scheduler: str | None = None, progress: bool = False, log=print) -> list:
+    """ILQG plans of ``targets`` (xyz lists, m, or ``{"pos", "rot"}``) from the nominal start, one
+    :func:`plan_job` each on :func:`~wam_ofc_gym.cluster.run_jobs` (``workers``, ``scheduler``): the same plans
+    serially and on any cluster. ``make``: ``gym.make`` options (e.g. ``{"frame_skip": 10}``); ``policy``:
+    :class:`~wam_ofc_gym.policies.ilqg.ILQGPolicy` options (JSON-able, e.g. ``{"multires": True}``).
+
+    Returns:
+        the :class:`~wam_ofc_gym.policies.ilqg.Plan` of each target, in the order given (see :func:`install_plan`).
+    """
+    from .cluster import run_jobs
+    from .policies.ilqg import Plan
+
+    jobs = [{"env_id": env_id, "target": t, "make": dict(make or {}), "policy": dict(policy or {}), "index": i}
+            for i, t in enumerate(targets)]
+    out: dict = {}
+    run_jobs(plan_job, jobs, keys=[f"plan-{env_id}-{i}" for i in range(len(jobs))],
+             on_result=lambda job, r: out.__setitem__(job["index"], r), workers=workers, scheduler=scheduler,
+             progress=progress, desc="plans", log=log)
+    return [Plan(xs=r["xs"], us=r["us"], K=r["K"], x0=r["x0"], target=Target(pos=r["pos"], rot=r["rot"]), dt=r["dt"],
+                 cost=r["cost"], stats=r["stats"]) for r in (out[i] for i in range(len(jobs)))]
+
+
+def install_plan(policy, plan) -> None:
+    """Give ``policy`` (an :class:`~wam_ofc_gym.policies.ilqg.ILQGPolicy` on the plan's env and grid) ``plan``
+    for episodes with its start state and target (as if it had solved it; least recently used dropped past
+    its ``cache_size``)."""
+    from .policies.ilqg import _task_key
+
+    if plan.us.shape != (policy.N, policy.nu) or abs(plan.dt - policy.plan_dt) > 1e-12:
+        raise ValueError(f"the plan has {plan.us.shape} controls of {plan.dt} s; the policy plans "
+                         f"({policy.N}, {policy.nu}) of {policy.plan_dt} s")
+    policy._store(_task_key(plan.x0, plan.target), plan)
 
 
 def sample_targets(env_id: str, n: int, seed: int) -> list:
@@ -316,5 +371,5 @@ def check_library(lib: InitLibrary, env) -> None:
                          f"plans N={N} of {dt} s (frame_skip)")
 
 
-__all__ = ["FORMAT", "VERSION", "build_library", "check_library", "load_library", "sample_targets", "save_library",
-           "solve_job"]
+__all__ = ["FORMAT", "VERSION", "build_library", "check_library", "install_plan", "load_library", "plan_job",
+           "plan_targets", "sample_targets", "save_library", "solve_job"]
