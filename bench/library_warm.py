@@ -1,15 +1,17 @@
 """Warm starts from an initialisation library against cold solves, on held-out random targets (section IV-C).
 
-    wam-ofc library build --env WamReach7-v0 --targets 600 --out lib7.npz --workers 2
+    wam-ofc library build --env WamReach7-v0 --targets 250 --out lib7.npz --workers 2
     python bench/library_warm.py --lib lib7.npz --held-out 20 --seed 1000
 
 For each of ``--held-out`` targets drawn with ``default_rng(--seed)`` (a seed the library was not built
 with), from the nominal start: the cold solve is the default :class:`~wam_ofc_gym.policies.ilqg.ILQGPolicy`'s
 (multi-resolution on the 4-DoF arm, direct from g(q0) on the 7-DoF arm), the warm one
-``ILQGPolicy(env, init=lib)``'s (a direct solve from the nearest entry's controls). Both are timed after
-one untimed solve (imports, caches). Prints one JSON line: the median speed-up (cold time / warm time), the
-cost gap (warm - cold) / cold (median and worst), the nearest-entry distances (m) and every target's
-numbers, with the 1-minute load average beside the timings.
+``ILQGPolicy(env, init=lib)``'s (a direct solve from the library's warm start: the default, the cheaper of
+the nearest entry's controls and the blend of its nearest entries; and ``nearest``, the nearest entry's
+controls alone), the arms interleaved per target. All are timed after one untimed solve (imports, caches).
+Prints one JSON line: per warm arm the median speed-up (cold time / warm time), the cost gap
+(warm - cold) / cold (median and worst), the median iterations, the nearest-entry distances (m) and every
+target's numbers, with the 1-minute load average beside the timings.
 """
 
 from __future__ import annotations
@@ -26,6 +28,11 @@ import wam_ofc_gym  # noqa: F401
 from wam_ofc_gym.library import load_library, sample_targets
 from wam_ofc_gym.policies.ilqg import ILQGPolicy
 from wam_ofc_gym.tasks import Target
+
+
+#: The warm arms: ``default`` is ``ILQGPolicy(env, init=lib)`` as it is; ``nearest`` starts from the nearest
+#: entry's controls only (``init_neighbours=1``).
+ARMS = {"default": {}, "nearest": {"init_neighbours": 1}}
 
 
 def _solve(env, target, **kwargs):
@@ -48,23 +55,30 @@ def main(argv=None) -> dict:
     targets = sample_targets(lib.meta["env_id"], a.held_out, a.seed)
     _solve(env, targets[0])  # untimed warm-up
     rows = []
-    for t in targets:
+    for t in targets:  # the arms interleaved per target (a shared machine's load drifts)
+        row = {"target": t, "loadavg_1min": os.getloadavg()[0]}
         tc, cold = _solve(env, t)
-        tw, warm = _solve(env, t, init=lib)
+        row.update(cold_s=tc, cold_cost=cold.cost, cold_iterations=cold.stats["iterations"])
+        for arm, kw in ARMS.items():
+            tw, warm = _solve(env, t, init=lib, **kw)
+            row.update({f"{arm}_s": tw, f"{arm}_speedup": tc / tw, f"{arm}_cost": warm.cost,
+                        f"{arm}_gap": (warm.cost - cold.cost) / cold.cost,
+                        f"{arm}_iterations": warm.stats["iterations"], f"{arm}_converged": warm.stats["converged"]})
         tg = Target(pos=np.asarray(t if isinstance(t, list) else t["pos"]),
                     rot=None if isinstance(t, list) else np.asarray(t["rot"]))
-        _, dist = lib.nearest(tg, warm.x0, len(warm.us), warm.dt)
-        rows.append({"target": t, "cold_s": tc, "warm_s": tw, "speedup": tc / tw, "cold_cost": cold.cost,
-                     "warm_cost": warm.cost, "gap": (warm.cost - cold.cost) / cold.cost, "nearest_m": dist,
-                     "cold_iterations": cold.stats["iterations"], "warm_iterations": warm.stats["iterations"],
-                     "warm_converged": warm.stats["converged"]})
+        row["nearest_m"] = lib.nearest(tg, cold.x0, len(cold.us), cold.dt)[1]
+        rows.append(row)
     out = {"env_id": lib.meta["env_id"], "library_entries": len(lib), "held_out": a.held_out, "seed": a.seed,
-           "median_speedup": float(np.median([r["speedup"] for r in rows])),
-           "median_gap": float(np.median([r["gap"] for r in rows])), "max_gap": float(max(r["gap"] for r in rows)),
            "median_nearest_m": float(np.median([r["nearest_m"] for r in rows])),
-           "median_cold_s": float(np.median([r["cold_s"] for r in rows])),
-           "median_warm_s": float(np.median([r["warm_s"] for r in rows])),
-           "loadavg_1min": os.getloadavg()[0], "targets": rows}
+           "median_cold_s": float(np.median([r["cold_s"] for r in rows]))}
+    for arm in ARMS:
+        out[arm] = {"median_speedup": float(np.median([r[f"{arm}_speedup"] for r in rows])),
+                    "median_gap": float(np.median([r[f"{arm}_gap"] for r in rows])),
+                    "max_gap": float(max(r[f"{arm}_gap"] for r in rows)),
+                    "median_s": float(np.median([r[f"{arm}_s"] for r in rows])),
+                    "median_iterations": float(np.median([r[f"{arm}_iterations"] for r in rows])),
+                    "converged": int(sum(r[f"{arm}_converged"] for r in rows))}
+    out.update(loadavg_1min=os.getloadavg()[0], targets=rows)
     print(json.dumps(out, default=float))
     return out
 

@@ -155,3 +155,39 @@ def test_build_stores_each_job_and_a_rerun_resumes(tmp_path, monkeypatch):
     fresh, _ = build_library("WamReach4-v0", 3, seed=5, workers=0, progress=False)
     for lib_ in (lib, again):
         assert len(lib_) == len(fresh) and all(np.array_equal(a[3], b[3]) for a, b in zip(lib_.entries, fresh.entries))
+
+
+def test_interpolate_is_exact_on_affine_controls_and_k1_is_the_nearest():
+    from wam_ofc_gym.problem import InitLibrary
+    from wam_ofc_gym.tasks import Target
+
+    rng = np.random.default_rng(0)
+    B, c = rng.normal(size=(3, 6)), rng.normal(size=6)  # us (3, 2) = affine in the target position
+    lib = InitLibrary()
+    x0 = np.zeros(4)
+    for p in rng.uniform(-0.1, 0.1, size=(12, 3)) + [0.5, 0.0, 0.2]:
+        lib.add(Target(pos=p), x0, (p @ B + c).reshape(3, 2), 0.002)
+    q = Target(pos=np.array([0.52, 0.01, 0.19]))
+    us, d = lib.interpolate(q, x0, 3, 0.002, ridge=1e-6)
+    np.testing.assert_allclose(us, (q.pos @ B + c).reshape(3, 2), atol=1e-6)
+    near, dn = lib.nearest(q, x0, 3, 0.002)
+    assert d == dn and not np.allclose(near, us)
+    assert np.array_equal(lib.interpolate(q, x0, 3, 0.002, k=1)[0], near)
+    assert lib.interpolate(q, x0, 4, 0.002) == (None, np.inf)  # no entry on that grid
+    with pytest.raises(ValueError, match="k"):
+        lib.interpolate(q, x0, 3, 0.002, k=0)
+
+
+def test_default_warm_start_is_no_dearer_than_the_nearest_entry(lib4):
+    lib, _, _ = lib4
+    env = gym.make("WamReach4-v0")
+    t = (0.5 * (lib.entries[0][0] + lib.entries[1][0])).tolist()  # between two entries
+    obs, info = env.reset(seed=0, options={"target": t})
+    plans = {}
+    for k in (8, 1):
+        pol = ILQGPolicy(env, init=lib, init_neighbours=k)
+        pol.reset(obs, info)
+        plans[k] = pol.plan
+    assert plans[8].solution.initial_cost <= plans[1].solution.initial_cost
+    with pytest.raises(ValueError, match="init_neighbours"):
+        ILQGPolicy(env, init=lib, init_neighbours=0)

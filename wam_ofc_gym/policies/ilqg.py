@@ -135,6 +135,9 @@ class ILQGPolicy(PolicyBase):
             friction (derivatives still from eq. 10; :func:`~wam_ofc_gym.problem.make_problem`). The default
             is the paper's model: eq. 10 for both.
         cache_size: number of plans kept (least recently used dropped), >= 1.
+        init_neighbours: with a built library (``init=LIB``), the warm start is the cheaper of the nearest
+            entry's controls and a locally weighted affine blend of this many nearest entries
+            (:meth:`~wam_ofc_gym.multires.InitLibrary.interpolate`); 1: the nearest entry's controls.
         verbose: print the solver's per-iteration log.
         control_noise: sigma of the signal-dependent motor noise to plan for (dimensionless, >= 0; the
             plant's ``Perturbations.control_noise_std``): the stochastic ILQG of Todorov & Li (2005), which
@@ -161,6 +164,7 @@ class ILQGPolicy(PolicyBase):
         feedback: bool = True,
         dynamics: dict | None = None,
         cache_size: int = 16,
+        init_neighbours: int = 8,
         verbose: bool = False,
         control_noise: float | None = None,
         **config_kwargs,
@@ -200,6 +204,8 @@ class ILQGPolicy(PolicyBase):
         bad = sorted(set(dynamics) - set(DYNAMICS_OPTIONS))
         if bad:
             raise ValueError(f"unknown dynamics option(s) {bad}; allowed: {list(DYNAMICS_OPTIONS)}")
+        if isinstance(init_neighbours, bool) or not isinstance(init_neighbours, (int, np.integer)) or init_neighbours < 1:
+            raise ValueError(f"init_neighbours must be an integer >= 1, got {init_neighbours!r}")
         if not isinstance(cache_size, (int, np.integer)) or cache_size < 1:
             raise ValueError(f"cache_size must be an integer >= 1, got {cache_size!r}")
         self.env = env
@@ -230,6 +236,7 @@ class ILQGPolicy(PolicyBase):
         self._plans: OrderedDict = OrderedDict()
         self._cache_size = int(cache_size)
         self._library = library
+        self.init_neighbours = int(init_neighbours)
         self._problem: ReachProblem | None = None
         self.plan: Plan | None = None
 
@@ -265,7 +272,7 @@ class ILQGPolicy(PolicyBase):
         multires = use_multires(problem, x0, self.coarse_dt) if self.multires is None else self.multires
         us0 = None
         if self.init == "library" and self._library.meta:  # a built library: warm start on the plan grid
-            us0, _ = self._library.nearest(target, x0, self.N, self.plan_dt)
+            us0 = self._library_start(problem, target, x0)
             multires = multires and us0 is None
         if self.init == "library" and us0 is None:
             n = self.N if not multires else int(round(self.N * self.plan_dt / self.coarse_dt))
@@ -295,6 +302,23 @@ class ILQGPolicy(PolicyBase):
                     stats=stats, solution=sol)
         self._store(key, plan)
         return plan
+
+    def _library_start(self, problem: ReachProblem, target: Target, x0: np.ndarray) -> np.ndarray | None:
+        """The warm start from a built library: the cheaper (rolled out on the internal model) of the nearest
+        entry's controls and the blend of the :attr:`init_neighbours` nearest
+        (:meth:`~wam_ofc_gym.multires.InitLibrary.interpolate`), clipped to the torque bounds; ``None`` if the
+        library has no entry for this grid."""
+        near, _ = self._library.nearest(target, x0, self.N, self.plan_dt)
+        if near is None or self.init_neighbours == 1:
+            return near
+        blend, _ = self._library.interpolate(target, x0, self.N, self.plan_dt, k=self.init_neighbours)
+        blend = np.clip(blend, self._low, self._high)
+
+        def cost(us):
+            c = problem.cost(problem.rollout(x0, us), us)
+            return c if np.isfinite(c) else np.inf
+
+        return blend if cost(blend) <= cost(near) else near
 
     def _store(self, key, plan: Plan) -> None:
         self._plans[key] = plan
