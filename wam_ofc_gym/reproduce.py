@@ -56,7 +56,7 @@ from .problem import make_problem, solve_multires
 from . import __version__
 from .claims import check_claims
 from .results_md import render_markdown
-from .reproduce_jobs import job_key, job_list, run_job
+from .reproduce_jobs import expected_cost, job_key, job_list, merge_study, run_job
 from .rollout import run_episode, trial_perturbations
 
 #: Result keys of the paper's controllers, in table order (the paper's claims are checked among these).
@@ -331,7 +331,7 @@ def reproduce(
                 f.write(res.pop("policy_npz"))
 
     where = run_jobs(run_job, jobs, keys=keys, on_result=keep_result, workers=workers, scheduler=scheduler,
-                     progress=progress, desc="reproduce")
+                     progress=progress, desc="reproduce", priorities=[expected_cost(j) for j in jobs])
     results["meta"]["where"] = where["where"]
     atomic_write_text(out / "job_times.json", json.dumps({"where": where["where"], "wall_s": where["wall_s"],
                                                           "loadavg_1min": os.getloadavg()[0],
@@ -355,9 +355,12 @@ def reproduce(
     results["compliance"] = {"obstacle": {"pos": list(COMPLIANCE_OBSTACLE.pos), "radius": COMPLIANCE_OBSTACLE.radius,
                                           "stiffness_time": COMPLIANCE_OBSTACLE.stiffness_time},
                              "n_trials": n_comp, "controllers": comp["controllers"]}
-    for name in ("push", "ablation", "rate"):
-        if f"reproduce-{name}" in done:
-            results[name] = done[f"reproduce-{name}"]
+    for name in ("push", "ablation"):  # one job per study task
+        parts = [done[job_key(j)] for j in jobs if j["kind"] == name]
+        if parts:
+            results[name] = merge_study(parts)
+    if "reproduce-rate" in done:
+        results["rate"] = done["reproduce-rate"]
     mpc_rec = done.get("reproduce-mpc_episode")
     noise_jobs = [j for j in jobs if j["kind"] == "noise"]
     noise = None

@@ -23,8 +23,8 @@ from .rollout import run_trials
 def job_list(task_keys: tuple, *, quick: bool, n_trials: int, seed: int, rl_model=None, rl_trusted=False,
              rl_env_id=None) -> list[dict]:
     """The reproduction's jobs, in the serial order: one ``"task"`` job per (task, target), then ``"fig4"``,
-    ``"compliance"``, the MPC studies (``"push"``, ``"ablation"``, ``"rate"``, ``"mpc_episode"``) and one
-    ``"noise"`` job per noise-study (task, target)."""
+    ``"compliance"``, the MPC studies (``"push"`` and ``"ablation"`` one job per study task, ``"rate"``,
+    ``"mpc_episode"``) and one ``"noise"`` job per noise-study (task, target)."""
     from .noise_study import NOISE_TASKS, NoiseTask, study_jobs
     from .reproduce import TASKS
 
@@ -38,9 +38,9 @@ def job_list(task_keys: tuple, *, quick: bool, n_trials: int, seed: int, rl_mode
     jobs.append({"kind": "fig4", "seed": seed})
     jobs.append({"kind": "compliance", "n_trials": n_comp, "seed": seed + 1})
     study_tasks = tuple(k for k in task_keys if k in ("wam4", "wam7"))
-    if study_tasks:
-        jobs.append({"kind": "push", "n_trials": n_comp, "seed": seed + 2, "tasks": study_tasks})
-        jobs.append({"kind": "ablation", "n_trials": n_comp, "seed": seed, "tasks": study_tasks})
+    if study_tasks:  # the push study and the ablation: one job per task (each task's rows are independent)
+        jobs += [{"kind": "push", "n_trials": n_comp, "seed": seed + 2, "tasks": (k,)} for k in study_tasks]
+        jobs += [{"kind": "ablation", "n_trials": n_comp, "seed": seed, "tasks": (k,)} for k in study_tasks]
         if "wam4" in study_tasks:
             targets = TASKS["wam4"].targets[:1] if quick else TASKS["wam4"].targets
             jobs.append({"kind": "rate", "n_trials": n_trials, "seed": seed, "targets": tuple(targets)})
@@ -60,8 +60,60 @@ def job_list(task_keys: tuple, *, quick: bool, n_trials: int, seed: int, rl_mode
 
 def job_key(job: dict) -> str:
     """A readable unique name of a job (its Dask key)."""
-    extra = {"task": lambda j: f"{j['key']}-{j['target']}", "noise": lambda j: str(j["index"])}
+    extra = {"task": lambda j: f"{j['key']}-{j['target']}", "noise": lambda j: str(j["index"]),
+             "push": lambda j: "-".join(j["tasks"]), "ablation": lambda j: "-".join(j["tasks"])}
     return f"reproduce-{job['kind']}" + (f"-{extra[job['kind']](job)}" if job["kind"] in extra else "")
+
+
+def merge_study(parts: list) -> dict:
+    """One study's dict (``"push"``, ``"ablation"``) from its per-task jobs' results, in job order: the first
+    part with every part's ``tasks`` rows."""
+    out = dict(parts[0])
+    out["tasks"] = {k: v for p in parts for k, v in p["tasks"].items()}
+    return out
+
+
+#: Relative cost of the reproduction's work, in seconds of one 4-DoF MPC episode: an ILQG plan and a fixed-
+#: gain (ILQG, minimum-jerk) episode per arm, and an MPC episode (replanning every 10 steps). Measured
+#: once per arm on this 2-core machine (plan / ILQG episode / MPC episode: 4-DoF 10 / 2.7 / 59 s, 7-DoF 17 /
+#: 0.8 / 115 s, pose 23 / 0.6 / 152 s at load 8.5, so only the ratios count); they order the jobs for a
+#: longest-first schedule (:func:`expected_cost`), never change a result.
+UNIT_COST = {4: {"plan": 0.17, "episode": 0.02, "mpc": 1.0}, 7: {"plan": 0.29, "episode": 0.014, "mpc": 1.95},
+             "pose": {"plan": 0.39, "episode": 0.01, "mpc": 2.58}}
+
+
+def expected_cost(job: dict) -> float:
+    """A job's expected run time in units of :data:`UNIT_COST` (episodes and plans it runs), for the
+    longest-first submission of :func:`wam_ofc_gym.reproduce.reproduce` on Dask."""
+    from .reproduce import CONTROLLERS, TASKS
+
+    def arm(key):
+        return "pose" if key == "wam7pose" else int(TASKS[key].env_id[len("WamReach")])
+
+    kind, n = job["kind"], job.get("n_trials", 1)
+    if kind == "task":
+        c = UNIT_COST[arm(job["key"])]
+        return c["plan"] + n * ((len(CONTROLLERS) - 1) * c["episode"] + c["mpc"]) + c["mpc"]
+    if kind == "compliance":
+        c = UNIT_COST[4]
+        return c["plan"] + n * ((len(CONTROLLERS) - 1) * c["episode"] + c["mpc"])
+    if kind in ("push", "ablation"):
+        c = UNIT_COST[arm(job["tasks"][0])]
+        if kind == "push":
+            return c["plan"] + n * ((len(CONTROLLERS) - 1) * c["episode"] + c["mpc"])
+        return n * (c["episode"] + (c["plan"] + c["episode"]) + 2 * c["mpc"])  # ilqg, stiction plan, 2 MPC
+    if kind == "rate":  # 80 replans of an 80-step plan per episode: about a tenth of a plant-rate MPC episode
+        return len(job["targets"]) * n * 0.1 * UNIT_COST[4]["mpc"]
+    if kind == "mpc_episode":
+        c = UNIT_COST[7 if "7" in job["env_id"] else 4]
+        return c["mpc"] + c["plan"] + c["episode"]
+    if kind == "noise":
+        task, target, sigmas, trials, _ = job["args"]
+        c = UNIT_COST[7 if "7" in task.env_id else 4]
+        return (1 + len(sigmas)) * c["plan"] + 2 * len(sigmas) * trials * c["episode"]
+    if kind == "fig4":
+        return 2 * UNIT_COST[4]["plan"]
+    raise ValueError(f"unknown reproduce job kind {kind!r}")
 
 
 def run_job(job: dict):
@@ -160,4 +212,4 @@ def _compliance(job: dict) -> dict:
         env.close()
 
 
-__all__ = ["job_key", "job_list", "run_job"]
+__all__ = ["UNIT_COST", "expected_cost", "job_key", "job_list", "merge_study", "run_job"]
