@@ -6,9 +6,8 @@
 For each of ``--held-out`` targets drawn with ``default_rng(--seed)`` (a seed the library was not built
 with), from the nominal start: the cold solve is the default :class:`~wam_ofc_gym.policies.ilqg.ILQGPolicy`'s
 (multi-resolution on the 4-DoF arm, direct from g(q0) on the 7-DoF arm), the warm one
-``ILQGPolicy(env, init=lib)``'s (a direct solve from the library's warm start: the default, the cheaper of
-the nearest entry's controls and the blend of its nearest entries; and ``nearest``, the nearest entry's
-controls alone), the arms interleaved per target. All are timed after one untimed solve (imports, caches).
+``ILQGPolicy(env, init=lib)``'s (a direct solve from the nearest entry's controls: ``default``, stopped at
+``LIBRARY_TOL``, and ``tight``, stopped at the solver's default tolerance), the arms interleaved per target. All are timed after one untimed solve (imports, caches).
 Prints one JSON line: per warm arm the median speed-up (cold time / warm time), the cost gap
 (warm - cold) / cold (median and worst), the median iterations, the nearest-entry distances (m) and every
 target's numbers, with the 1-minute load average beside the timings.
@@ -25,14 +24,15 @@ import gymnasium as gym
 import numpy as np
 
 import wam_ofc_gym  # noqa: F401
+from wam_ofc_gym.ilqg import ILQGConfig
 from wam_ofc_gym.library import load_library, sample_targets
 from wam_ofc_gym.policies.ilqg import ILQGPolicy
 from wam_ofc_gym.tasks import Target
 
 
-#: The warm arms: ``default`` is ``ILQGPolicy(env, init=lib)`` as it is; ``nearest`` starts from the nearest
-#: entry's controls only (``init_neighbours=1``).
-ARMS = {"default": {}, "nearest": {"init_neighbours": 1}}
+#: The warm arms: ``default`` is ``ILQGPolicy(env, init=lib)`` as it is (stop at ``LIBRARY_TOL``); ``tight``
+#: stops at the solver's default tolerance, as the cold solve does.
+ARMS = {"default": {}, "tight": {"library_tol": ILQGConfig().tol}}
 
 
 def _solve(env, target, **kwargs):

@@ -157,37 +157,25 @@ def test_build_stores_each_job_and_a_rerun_resumes(tmp_path, monkeypatch):
         assert len(lib_) == len(fresh) and all(np.array_equal(a[3], b[3]) for a, b in zip(lib_.entries, fresh.entries))
 
 
-def test_interpolate_is_exact_on_affine_controls_and_k1_is_the_nearest():
-    from wam_ofc_gym.problem import InitLibrary
-    from wam_ofc_gym.tasks import Target
+def test_library_warm_solves_stop_at_the_library_tolerance(lib4, monkeypatch):
+    import wam_ofc_gym.policies.ilqg as P
 
-    rng = np.random.default_rng(0)
-    B, c = rng.normal(size=(3, 6)), rng.normal(size=6)  # us (3, 2) = affine in the target position
-    lib = InitLibrary()
-    x0 = np.zeros(4)
-    for p in rng.uniform(-0.1, 0.1, size=(12, 3)) + [0.5, 0.0, 0.2]:
-        lib.add(Target(pos=p), x0, (p @ B + c).reshape(3, 2), 0.002)
-    q = Target(pos=np.array([0.52, 0.01, 0.19]))
-    us, d = lib.interpolate(q, x0, 3, 0.002, ridge=1e-6)
-    np.testing.assert_allclose(us, (q.pos @ B + c).reshape(3, 2), atol=1e-6)
-    near, dn = lib.nearest(q, x0, 3, 0.002)
-    assert d == dn and not np.allclose(near, us)
-    assert np.array_equal(lib.interpolate(q, x0, 3, 0.002, k=1)[0], near)
-    assert lib.interpolate(q, x0, 4, 0.002) == (None, np.inf)  # no entry on that grid
-    with pytest.raises(ValueError, match="k"):
-        lib.interpolate(q, x0, 3, 0.002, k=0)
-
-
-def test_default_warm_start_is_no_dearer_than_the_nearest_entry(lib4):
     lib, _, _ = lib4
     env = gym.make("WamReach4-v0")
-    t = (0.5 * (lib.entries[0][0] + lib.entries[1][0])).tolist()  # between two entries
-    obs, info = env.reset(seed=0, options={"target": t})
-    plans = {}
-    for k in (8, 1):
-        pol = ILQGPolicy(env, init=lib, init_neighbours=k)
-        pol.reset(obs, info)
-        plans[k] = pol.plan
-    assert plans[8].solution.initial_cost <= plans[1].solution.initial_cost
-    with pytest.raises(ValueError, match="init_neighbours"):
-        ILQGPolicy(env, init=lib, init_neighbours=0)
+    near = (lib.entries[1][0] + np.array([0.0, 0.01, 0.0])).tolist()
+    obs, info = env.reset(seed=0, options={"target": near})
+    tols, real = [], P.solve
+    monkeypatch.setattr(P, "solve", lambda problem, x0, us, config, **kw: tols.append(config.tol) or real(
+        problem, x0, us, config, **kw))
+    cold = ILQGPolicy(env, multires=False)
+    cold.reset(obs, info)
+    warm = ILQGPolicy(env, init=lib)
+    warm.reset(obs, info)
+    tight = ILQGPolicy(env, init=lib, library_tol=1e-4)
+    tight.reset(obs, info)
+    assert tols == [1e-4, P.LIBRARY_TOL, 1e-4]  # only the warm start from the library is looser
+    assert warm.plan.stats["iterations"] <= tight.plan.stats["iterations"]
+    assert warm.plan.cost <= 1.01 * cold.plan.cost and warm.plan.stats["converged"]
+    for bad in (0.0, 1.0, "x", True):
+        with pytest.raises(ValueError, match="library_tol"):
+            ILQGPolicy(env, init=lib, library_tol=bad)

@@ -246,64 +246,6 @@ class InitLibrary:
             d += self.rot_scale * float(np.linalg.norm(rot - target.rot))
         return d
 
-    def _feature(self, pos, rot, x0) -> np.ndarray:
-        """A task as a point whose Euclidean distances approximate :meth:`distance` (m-equivalent units)."""
-        f = [np.asarray(pos, dtype=float), self.x0_scale * np.asarray(x0, dtype=float).ravel()]
-        if rot is not None:
-            f.append(self.rot_scale * np.asarray(rot, dtype=float).ravel())
-        return np.concatenate(f)
-
-    def _distances(self, target: Target, x0: np.ndarray, N: int, dt: float) -> tuple[list, np.ndarray]:
-        """The entries compatible with (target, x0, N, dt) and their :meth:`distance`, vectorised (the arrays
-        are cached per grid until an entry is added)."""
-        key = (int(N), float(dt), x0.shape, target.rot is None)
-        cache = self.__dict__.setdefault("_cache", {})
-        if key not in cache or cache[key][0] != len(self.entries):
-            cand = [e for e in self.entries if e[3].shape[0] == N and abs(e[4] - dt) <= 1e-12
-                    and e[2].shape == x0.shape and (e[1] is None) == (target.rot is None)]
-            P = np.array([e[0] for e in cand]).reshape(len(cand), 3)
-            X = np.array([e[2] for e in cand]).reshape(len(cand), x0.size)
-            R = None if target.rot is None else np.array([e[1] for e in cand]).reshape(len(cand), 3, 3)
-            cache[key] = (len(self.entries), cand, P, X, R)
-        _, cand, P, X, R = cache[key]
-        if not cand:
-            return [], np.zeros(0)
-        d = np.linalg.norm(P - target.pos, axis=1) + self.x0_scale * np.linalg.norm(X - x0, axis=1)
-        if R is not None:
-            d = d + self.rot_scale * np.linalg.norm((R - np.asarray(target.rot)).reshape(len(cand), 9), axis=1)
-        return cand, d
-
-    def interpolate(self, target: Target, x0: np.ndarray, N: int, dt: float, k: int = 8, ridge: float = 0.01):
-        """``(us (N, nu), distance of the nearest)``: controls predicted for (target, x0) by a locally weighted
-        affine fit over the ``k`` nearest compatible entries, or ``(None, inf)`` if there is none.
-
-        Each entry's controls are taken as an affine function of its task's point (position m, and the scaled
-        rotation and start state, as in :meth:`distance`), fitted by least squares with weights
-        1 / (distance + ``ridge``) and a ridge penalty ``ridge``^2 sum(weights) on the slope (directions the
-        neighbours span by less than about ``ridge`` m are not extrapolated); the fit's value at the new task
-        is the prediction, first-order exact where the optimal controls vary smoothly with the task.
-        ``k=1`` (or a single candidate) gives the nearest entry's controls.
-        """
-        if isinstance(k, bool) or not isinstance(k, (int, np.integer)) or k < 1:
-            raise ValueError(f"k (entries to blend) must be an integer >= 1, got {k!r}")
-        x0 = np.asarray(x0, dtype=float)
-        cand, d = self._distances(target, x0, N, dt)
-        if not cand:
-            return None, np.inf
-        order = np.argsort(d, kind="stable")[: int(k)]
-        if len(order) == 1:
-            return cand[order[0]][3].copy(), float(d[order[0]])
-        f0 = self._feature(target.pos, target.rot, x0)
-        X = np.array([self._feature(cand[i][0], cand[i][1], cand[i][2]) for i in order]) - f0  # (k, m)
-        Y = np.array([cand[i][3].ravel() for i in order])  # (k, N nu)
-        w = 1.0 / (d[order] + ridge)
-        A = np.hstack([np.ones((len(order), 1)), X])
-        AtW = A.T * w
-        reg = np.eye(A.shape[1]) * ridge**2 * w.sum()
-        reg[0, 0] = 0.0  # the intercept (the prediction) is not penalised
-        coef = np.linalg.solve(AtW @ A + reg, AtW @ Y)
-        return coef[0].reshape(cand[order[0]][3].shape), float(d[order[0]])
-
     def nearest(self, target: Target, x0: np.ndarray, N: int, dt: float):
         """``(us (N, nu), distance)`` of the nearest compatible entry, or ``(None, inf)`` if there is none."""
         x0 = np.asarray(x0, dtype=float)

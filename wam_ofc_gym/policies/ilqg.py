@@ -106,6 +106,13 @@ def model_fingerprint(model: mujoco.MjModel) -> str:
     return h.hexdigest()[:16]
 
 
+#: The stop tolerance of solves warm-started from a built initialisation library (``ILQGPolicy(init=LIB)``):
+#: 30x the solver's default. From the nearest entry the cost is within about 0.3 % of the cold optimum after
+#: one or two iterations, and the default's last iterations each gain under 0.1 %; ``bench/library_warm.py``
+#: measures the speed-up and the gap to the cold solve against the default tolerance (``tight`` arm).
+LIBRARY_TOL = 3e-3
+
+
 class ILQGPolicy(PolicyBase):
     """ILQG reaching controller: plans at reset, applies u = ū_k + L_k (x − x̄_k) (eqs. 7-8) at each step.
 
@@ -135,9 +142,9 @@ class ILQGPolicy(PolicyBase):
             friction (derivatives still from eq. 10; :func:`~wam_ofc_gym.problem.make_problem`). The default
             is the paper's model: eq. 10 for both.
         cache_size: number of plans kept (least recently used dropped), >= 1.
-        init_neighbours: with a built library (``init=LIB``), the warm start is the cheaper of the nearest
-            entry's controls and a locally weighted affine blend of this many nearest entries
-            (:meth:`~wam_ofc_gym.multires.InitLibrary.interpolate`); 1: the nearest entry's controls.
+        library_tol: with a built library (``init=LIB``), the stop tolerance (:attr:`ILQGConfig.tol`, the
+            expected decrease relative to the cost) of the solves warm-started from its nearest entry, when
+            looser than the config's (default :data:`LIBRARY_TOL`).
         verbose: print the solver's per-iteration log.
         control_noise: sigma of the signal-dependent motor noise to plan for (dimensionless, >= 0; the
             plant's ``Perturbations.control_noise_std``): the stochastic ILQG of Todorov & Li (2005), which
@@ -164,7 +171,7 @@ class ILQGPolicy(PolicyBase):
         feedback: bool = True,
         dynamics: dict | None = None,
         cache_size: int = 16,
-        init_neighbours: int = 8,
+        library_tol: float = LIBRARY_TOL,
         verbose: bool = False,
         control_noise: float | None = None,
         **config_kwargs,
@@ -204,8 +211,8 @@ class ILQGPolicy(PolicyBase):
         bad = sorted(set(dynamics) - set(DYNAMICS_OPTIONS))
         if bad:
             raise ValueError(f"unknown dynamics option(s) {bad}; allowed: {list(DYNAMICS_OPTIONS)}")
-        if isinstance(init_neighbours, bool) or not isinstance(init_neighbours, (int, np.integer)) or init_neighbours < 1:
-            raise ValueError(f"init_neighbours must be an integer >= 1, got {init_neighbours!r}")
+        if isinstance(library_tol, bool) or not isinstance(library_tol, (int, float)) or not 0 < library_tol < 1:
+            raise ValueError(f"library_tol must be a number in (0, 1), got {library_tol!r}")
         if not isinstance(cache_size, (int, np.integer)) or cache_size < 1:
             raise ValueError(f"cache_size must be an integer >= 1, got {cache_size!r}")
         self.env = env
@@ -236,7 +243,7 @@ class ILQGPolicy(PolicyBase):
         self._plans: OrderedDict = OrderedDict()
         self._cache_size = int(cache_size)
         self._library = library
-        self.init_neighbours = int(init_neighbours)
+        self.library_tol = float(library_tol)
         self._problem: ReachProblem | None = None
         self.plan: Plan | None = None
 
@@ -271,9 +278,12 @@ class ILQGPolicy(PolicyBase):
         problem = self.problem_for(target)
         multires = use_multires(problem, x0, self.coarse_dt) if self.multires is None else self.multires
         us0 = None
+        config = self.config
         if self.init == "library" and self._library.meta:  # a built library: warm start on the plan grid
-            us0 = self._library_start(problem, target, x0)
+            us0, _ = self._library.nearest(target, x0, self.N, self.plan_dt)
             multires = multires and us0 is None
+            if us0 is not None:
+                config = dataclasses.replace(config, tol=max(config.tol, self.library_tol))
         if self.init == "library" and us0 is None:
             n = self.N if not multires else int(round(self.N * self.plan_dt / self.coarse_dt))
             dt = self.plan_dt if not multires else self.coarse_dt
@@ -289,7 +299,7 @@ class ILQGPolicy(PolicyBase):
             if self.init == "library":
                 self._library.add(target, x0, res.coarse.us, self.coarse_dt)
         else:
-            sol = solve(problem, x0, problem.gravity_guess(x0) if us0 is None else us0, self.config,
+            sol = solve(problem, x0, problem.gravity_guess(x0) if us0 is None else us0, config,
                         verbose=self.verbose)
             stats = {}
             if self.init == "library":
@@ -302,23 +312,6 @@ class ILQGPolicy(PolicyBase):
                     stats=stats, solution=sol)
         self._store(key, plan)
         return plan
-
-    def _library_start(self, problem: ReachProblem, target: Target, x0: np.ndarray) -> np.ndarray | None:
-        """The warm start from a built library: the cheaper (rolled out on the internal model) of the nearest
-        entry's controls and the blend of the :attr:`init_neighbours` nearest
-        (:meth:`~wam_ofc_gym.multires.InitLibrary.interpolate`), clipped to the torque bounds; ``None`` if the
-        library has no entry for this grid."""
-        near, _ = self._library.nearest(target, x0, self.N, self.plan_dt)
-        if near is None or self.init_neighbours == 1:
-            return near
-        blend, _ = self._library.interpolate(target, x0, self.N, self.plan_dt, k=self.init_neighbours)
-        blend = np.clip(blend, self._low, self._high)
-
-        def cost(us):
-            c = problem.cost(problem.rollout(x0, us), us)
-            return c if np.isfinite(c) else np.inf
-
-        return blend if cost(blend) <= cost(near) else near
 
     def _store(self, key, plan: Plan) -> None:
         self._plans[key] = plan
