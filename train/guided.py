@@ -10,7 +10,9 @@ Koltun, ICML 2013):
 1. **Teacher.** ``--n-targets`` targets drawn from the goal-conditioned training box
    (:data:`~wam_ofc_gym.tasks.RANDOM_TARGET_BOX`, never the paper's targets on purpose), one
    :class:`~wam_ofc_gym.policies.ilqg.ILQGPolicy` plan each, solved on the agent's own decision grid
-   (``frame_skip``), so its u = ū_k + L_k (x − x̄_k) is a torque the agent can express.
+   (``frame_skip``), so its u = ū_k + L_k (x − x̄_k) is a torque the agent can express. Each plan is an
+   independent job (:func:`wam_ofc_gym.library.plan_targets`), run serially or on Dask (``--workers`` /
+   ``--scheduler``) with the same plans.
 2. **DAgger** (Ross et al., 2011). Round 0 rolls out the teacher; round r >= 1 rolls out the mixture that
    applies the teacher's action with probability ``dagger_beta``^r and the current student's otherwise, and
    the teacher labels every visited state. The episodes carry the trial perturbations of
