@@ -82,6 +82,12 @@ UNIT_COST = {4: {"plan": 0.17, "episode": 0.02, "mpc": 1.0}, 7: {"plan": 0.29, "
              "pose": {"plan": 0.39, "episode": 0.01, "mpc": 2.58}}
 
 
+#: One episode of the 50 Hz study (``"rate"``) in 4-DoF MPC episodes: the quick run's serial job times
+#: (``job_times.json``, load 5) gave 100 s for its 3 episodes against 76 s for the 4-DoF center task's 4 MPC
+#: episodes (and 15 fixed-gain ones).
+RATE_EPISODE = 1.8
+
+
 def expected_cost(job: dict) -> float:
     """A job's expected run time in units of :data:`UNIT_COST` (episodes and plans it runs), for the
     longest-first submission of :func:`wam_ofc_gym.reproduce.reproduce` on Dask."""
@@ -102,8 +108,8 @@ def expected_cost(job: dict) -> float:
         if kind == "push":
             return c["plan"] + n * ((len(CONTROLLERS) - 1) * c["episode"] + c["mpc"])
         return n * (c["episode"] + (c["plan"] + c["episode"]) + 2 * c["mpc"])  # ilqg, stiction plan, 2 MPC
-    if kind == "rate":  # 80 replans of an 80-step plan per episode: about a tenth of a plant-rate MPC episode
-        return len(job["targets"]) * n * 0.1 * UNIT_COST[4]["mpc"]
+    if kind == "rate":  # a replan at every 20 ms decision: measured 1.8 plant-rate MPC episodes per episode
+        return len(job["targets"]) * n * RATE_EPISODE * UNIT_COST[4]["mpc"]
     if kind == "mpc_episode":
         c = UNIT_COST[7 if "7" in job["env_id"] else 4]
         return c["mpc"] + c["plan"] + c["episode"]
@@ -212,4 +218,4 @@ def _compliance(job: dict) -> dict:
         env.close()
 
 
-__all__ = ["UNIT_COST", "expected_cost", "job_key", "job_list", "merge_study", "run_job"]
+__all__ = ["RATE_EPISODE", "UNIT_COST", "expected_cost", "job_key", "job_list", "merge_study", "run_job"]
