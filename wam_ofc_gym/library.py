@@ -17,8 +17,10 @@ and checks version, shapes, finiteness and rotations.
 
 from __future__ import annotations
 
+import hashlib
 import io
 import json
+import zipfile
 from pathlib import Path
 
 import numpy as np
@@ -37,14 +39,7 @@ def solve_job(job: dict) -> dict:
     """One library job: the default ILQG plan from the nominal start of ``job["env_id"]`` to ``job["target"]``
     (an xyz list, m, or ``{"pos", "rot"}``). Returns ``{"x0" (nx,), "us" (N, nu) N m, "cost", "converged",
     "iterations", "solve_time" s}``; depends on the job alone."""
-    import gymnasium as gym
-
-    from .policies.ilqg import ILQGPolicy
-
-    if job["env_id"] not in _POLICIES:  # one env and planner per worker process (a plan depends on its task only)
-        env = gym.make(job["env_id"])
-        _POLICIES[job["env_id"]] = (env, ILQGPolicy(env, cache_size=1))
-    env, pol = _POLICIES[job["env_id"]]
+    env, pol = _planner(job["env_id"])
     obs, info = env.reset(seed=0, options={"target": job["target"]})
     if job.get("us_init") is not None:  # the refinement pass: a warm solve from a neighbour's controls
         import time
@@ -74,6 +69,68 @@ REFINE_RATIO = 0.8
 _POLICIES: dict = {}
 
 
+def _planner(env_id: str, make: dict | None = None, policy: dict | None = None):
+    """``(env, ILQGPolicy)`` of ``gym.make(env_id, **make)`` and ``ILQGPolicy(env, **policy)``, one per worker
+    process and arguments (a plan depends on its task only; the policy's cache holds one plan)."""
+    import gymnasium as gym
+
+    from .policies.ilqg import ILQGPolicy
+
+    key = json.dumps([env_id, make or {}, policy or {}], sort_keys=True)
+    if key not in _POLICIES:
+        env = gym.make(env_id, **(make or {}))
+        _POLICIES[key] = (env, ILQGPolicy(env, cache_size=1, **(policy or {})))
+    return _POLICIES[key]
+
+
+def plan_job(job: dict) -> dict:
+    """One plan of :func:`plan_targets`: ``ILQGPolicy(gym.make(job["env_id"], **job["make"]), **job["policy"])``
+    reset on ``job["target"]`` (xyz list, m, or ``{"pos", "rot"}``) from the nominal start. Returns the plan's
+    arrays ``x0`` (nx,), ``xs`` (N+1, nx), ``us`` (N, nu) N m, ``K`` (N, nu, nx), its target ``pos`` (3,) m and
+    ``rot`` ((3, 3) or None), ``dt`` s, ``cost`` and ``stats``; depends on the job alone."""
+    env, pol = _planner(job["env_id"], job.get("make"), job.get("policy"))
+    obs, info = env.reset(seed=0, options={"target": job["target"]})
+    pol.reset(obs, info)
+    p = pol.plan
+    return {"x0": p.x0, "xs": p.xs, "us": p.us, "K": p.K, "pos": p.target.pos, "rot": p.target.rot, "dt": p.dt,
+            "cost": float(p.cost), "stats": dict(p.stats)}
+
+
+def plan_targets(env_id: str, targets: list, *, make: dict | None = None, policy: dict | None = None,
+                 workers: int | None = 0, scheduler: str | None = None, progress: bool = False, log=print) -> list:
+    """ILQG plans of ``targets`` (xyz lists, m, or ``{"pos", "rot"}``) from the nominal start, one
+    :func:`plan_job` each on :func:`~wam_ofc_gym.cluster.run_jobs` (``workers``, ``scheduler``): the same plans
+    serially and on any cluster. ``make``: ``gym.make`` options (e.g. ``{"frame_skip": 10}``); ``policy``:
+    :class:`~wam_ofc_gym.policies.ilqg.ILQGPolicy` options (JSON-able, e.g. ``{"multires": True}``).
+
+    Returns:
+        the :class:`~wam_ofc_gym.policies.ilqg.Plan` of each target, in the order given (see :func:`install_plan`).
+    """
+    from .cluster import run_jobs
+    from .policies.ilqg import Plan
+
+    jobs = [{"env_id": env_id, "target": t, "make": dict(make or {}), "policy": dict(policy or {}), "index": i}
+            for i, t in enumerate(targets)]
+    out: dict = {}
+    run_jobs(plan_job, jobs, keys=[f"plan-{env_id}-{i}" for i in range(len(jobs))],
+             on_result=lambda job, r: out.__setitem__(job["index"], r), workers=workers, scheduler=scheduler,
+             progress=progress, desc="plans", log=log)
+    return [Plan(xs=r["xs"], us=r["us"], K=r["K"], x0=r["x0"], target=Target(pos=r["pos"], rot=r["rot"]), dt=r["dt"],
+                 cost=r["cost"], stats=r["stats"]) for r in (out[i] for i in range(len(jobs)))]
+
+
+def install_plan(policy, plan) -> None:
+    """Give ``policy`` (an :class:`~wam_ofc_gym.policies.ilqg.ILQGPolicy` on the plan's env and grid) ``plan``
+    for episodes with its start state and target (as if it had solved it; least recently used dropped past
+    its ``cache_size``)."""
+    from .policies.ilqg import _task_key
+
+    if plan.us.shape != (policy.N, policy.nu) or abs(plan.dt - policy.plan_dt) > 1e-12:
+        raise ValueError(f"the plan has {plan.us.shape} controls of {plan.dt} s; the policy plans "
+                         f"({policy.N}, {policy.nu}) of {policy.plan_dt} s")
+    policy._store(_task_key(plan.x0, plan.target), plan)
+
+
 def sample_targets(env_id: str, n: int, seed: int) -> list:
     """``n`` targets of ``env_id`` drawn as its ``target="random"`` draws them, with ``default_rng(seed)``:
     xyz lists (m), or ``{"pos", "rot"}`` on the pose env."""
@@ -92,45 +149,51 @@ def sample_targets(env_id: str, n: int, seed: int) -> list:
 
 
 def build_library(env_id: str, n: int, *, seed: int = 0, workers: int | None = 0, scheduler: str | None = None,
-                  progress: bool = True, log=print) -> tuple[InitLibrary, dict]:
+                  progress: bool = True, log=print, store=None) -> tuple[InitLibrary, dict]:
     """Solve ``n`` random reaches of ``env_id`` (module docstring) and return ``(library, info)``.
 
     Entries are in draw order whatever order the jobs finish in; unconverged solves are left out
     (``info["unconverged"]`` counts them). A refinement pass (:data:`REFINE_RATIO`) then re-solves, also as
     jobs, the entries much dearer than a neighbour from that neighbour's controls and keeps the cheaper plan
     (``info["refined"]`` counts the replaced entries). ``info`` also has ``env_id``, ``model``, ``N``, ``dt``, ``wall_s``,
-    ``where`` and the median solve time ``median_solve_s``.
+    ``where``, the median solve time ``median_solve_s`` and ``resumed`` (jobs found in ``store``).
+
+    ``store``: a directory (created) where each finished job is written atomically as it finishes
+    (``<key>.npz``, plain arrays); a rerun with the same arguments and store skips the jobs stored there
+    (resume after an interruption). ``None``: nothing stored.
     """
     import gymnasium as gym
 
     from . import ENV_IDS
-    from .cluster import check_where, run_jobs
+    from .cluster import check_where
     from .policies.ilqg import ILQGPolicy, model_fingerprint
 
     if env_id not in ENV_IDS:
         raise ValueError(f"unknown env id {env_id!r}; allowed: {list(ENV_IDS)}")
     check_where(workers, scheduler)
     targets = sample_targets(env_id, n, seed)
+    env = gym.make(env_id)
+    model = model_fingerprint(env.unwrapped.model)
     jobs = [{"env_id": env_id, "target": t, "index": i} for i, t in enumerate(targets)]
     results: dict = {}
     n_refined = 0
-    info = run_jobs(solve_job, jobs, keys=[f"library-{env_id}-{seed}-{i}" for i in range(len(jobs))],
-                    on_result=lambda job, res: results.__setitem__(job["index"], res), workers=workers,
-                    scheduler=scheduler, progress=progress, desc="library", log=log)
+    info, resumed = _run_stored(jobs, [f"library-{env_id}-{seed}-{i}" for i in range(len(jobs))], results, store,
+                                model, dict(workers=workers, scheduler=scheduler, progress=progress, desc="library",
+                                            log=log))
     refine = _refine_jobs(jobs, results)
     if refine:
         better: dict = {}
-        run_jobs(solve_job, refine, keys=[f"library-{env_id}-{seed}-{j['index']}-refine" for j in refine],
-                 on_result=lambda job, res: better.__setitem__(job["index"], res), workers=workers,
-                 scheduler=scheduler, progress=progress, desc="library refine", log=log)
+        _, r_resumed = _run_stored(refine, [f"library-{env_id}-{seed}-{j['index']}-refine" for j in refine], better,
+                                   store, model, dict(workers=workers, scheduler=scheduler, progress=progress,
+                                                      desc="library refine", log=log))
+        resumed += r_resumed
         for i, r in better.items():
             if r["converged"] and r["cost"] < results[i]["cost"]:
                 results[i] = r
                 n_refined += 1
-    env = gym.make(env_id)
     pol = ILQGPolicy(env)
     lib = InitLibrary()
-    lib.meta = {"env_id": env_id, "model": model_fingerprint(env.unwrapped.model), "N": pol.N, "dt": pol.plan_dt}
+    lib.meta = {"env_id": env_id, "model": model, "N": pol.N, "dt": pol.plan_dt}
     env.close()
     bad = 0
     for i, t in enumerate(targets):
@@ -141,9 +204,64 @@ def build_library(env_id: str, n: int, *, seed: int = 0, workers: int | None = 0
         tg = Target(pos=np.asarray(t if isinstance(t, list) else t["pos"], dtype=float),
                     rot=None if isinstance(t, list) else np.asarray(t["rot"], dtype=float))
         lib.add(tg, r["x0"], r["us"], pol.plan_dt, cost=r["cost"])
-    info = {**lib.meta, "count": len(lib), "unconverged": bad, "refined": n_refined, "wall_s": info["wall_s"], "where": info["where"],
+    info = {**lib.meta, "count": len(lib), "unconverged": bad, "refined": n_refined, "wall_s": info["wall_s"], "where": info["where"], "resumed": resumed,
             "median_solve_s": float(np.median([r["solve_time"] for r in results.values()]))}
     return lib, info
+
+
+_PART_KEYS = ("x0", "us", "cost", "converged", "iterations", "solve_time")
+
+
+def _part_job(job: dict, model: str) -> str:
+    """What a stored job answers (compared on resume): the job without its warm start, the warm start's
+    checksum, and the plant model's fingerprint."""
+    spec = {k: v for k, v in job.items() if k != "us_init"}
+    if job.get("us_init") is not None:
+        spec["us_init_sha"] = hashlib.sha256(np.ascontiguousarray(job["us_init"], dtype=float).tobytes()).hexdigest()
+    return json.dumps({"job": spec, "model": model}, sort_keys=True)
+
+
+def _load_part(path: Path, job: dict, model: str) -> dict | None:
+    """The stored result of ``job`` at ``path``, or ``None`` (absent, unreadable, or another job's)."""
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            if str(z["job"]) != _part_job(job, model):
+                return None
+            r = {k: z[k] for k in _PART_KEYS}
+    except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile):
+        return None
+    return {"x0": r["x0"], "us": r["us"], "cost": float(r["cost"]), "converged": bool(r["converged"]),
+            "iterations": int(r["iterations"]), "solve_time": float(r["solve_time"])}
+
+
+def _run_stored(jobs: list, keys: list, results: dict, store, model: str, where: dict) -> tuple[dict, int]:
+    """Run the ``jobs`` not already in ``store`` (:func:`build_library`), storing each as it finishes; fills
+    ``results[job["index"]]``; returns ``(run_jobs info, number of jobs found stored)``."""
+    from .cluster import run_jobs
+
+    paths = {}
+    todo, todo_keys = [], []
+    if store is not None:
+        Path(store).mkdir(parents=True, exist_ok=True)
+    for job, key in zip(jobs, keys):
+        paths[job["index"]] = None if store is None else Path(store) / f"{key}.npz"
+        res = None if store is None else _load_part(paths[job["index"]], job, model)
+        if res is None:
+            todo.append(job)
+            todo_keys.append(key)
+        else:
+            results[job["index"]] = res
+
+    def keep(job, res):
+        results[job["index"]] = res
+        if store is not None:
+            buf = io.BytesIO()
+            np.savez_compressed(buf, job=np.array(_part_job(job, model)), **{k: np.asarray(res[k]) for k in _PART_KEYS})
+            with atomic_open(paths[job["index"]], "wb") as f:
+                f.write(buf.getvalue())
+
+    info = run_jobs(solve_job, todo, keys=todo_keys, on_result=keep, **where)
+    return info, len(jobs) - len(todo)
 
 
 def _refine_jobs(jobs: list, results: dict) -> list:
@@ -253,5 +371,5 @@ def check_library(lib: InitLibrary, env) -> None:
                          f"plans N={N} of {dt} s (frame_skip)")
 
 
-__all__ = ["FORMAT", "VERSION", "build_library", "check_library", "load_library", "sample_targets", "save_library",
-           "solve_job"]
+__all__ = ["FORMAT", "VERSION", "build_library", "check_library", "install_plan", "load_library", "plan_job",
+           "plan_targets", "sample_targets", "save_library", "solve_job"]
