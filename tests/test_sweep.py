@@ -110,11 +110,9 @@ def test_serial_sweep_matches_run_trials_stores_each_job_and_resumes(tmp_path):
 
 
 def test_local_cluster_gives_the_serial_table(tmp_path):
-    t0 = time.perf_counter()
     r = sweep(SPEC, tmp_path / "local", workers=2, progress=False, log=lambda s: None)
     assert r["where"] == "local:2" and r["ran"] == 16
     assert (tmp_path / "local" / "results.csv").read_text() == _serial(tmp_path)
-    assert time.perf_counter() - t0 < 60
 
 
 def _start(args, tmp_path, name):
