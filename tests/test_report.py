@@ -63,3 +63,22 @@ def test_throughput_tables_from_bench_lines():
     assert "| WamReach4-v0 (16) | 10 | 150000 | 1.25 | 2.50 | 140000 | 2.00 |" in out
     assert "| train_stack_native (16, 10) | 3100 | 2.50 |" in out
     assert throughput_tables([]) == ""
+
+
+def test_library_and_parallel_tables():
+    from wam_ofc_gym.report import library_table, parallel_table
+
+    arm = {"env_id": "WamReach4-v0", "library_entries": 500, "held_out": 20, "median_nearest_m": 0.0226,
+           "median_cold_s": 0.79, "loadavg_1min": 1.25,
+           "default": {"median_s": 0.12, "median_speedup": 6.1, "median_gap": 5e-5, "max_gap": 0.0033, "converged": 19},
+           "tight": {"median_s": 0.23, "median_speedup": 3.5}}
+    assert ("| WamReach4-v0 | 500 | 23 mm | 0.79 / 0.12 / 0.23 s | **6.1x** (3.5x) | +0.005 %, +0.33 % | 19 of 20 "
+            "| 1.2 |") in library_table([arm])
+    meta = {"wall_time_s": 600.0, "loadavg_1min": 0.5, "where": "serial", "git": {"commit": "a" * 40}}
+    serial = {"meta": meta, "tasks": {"wam4": {"center": {"ilqg": {"total_cost": {"mean": 97.5}}}}}}
+    parallel = {"meta": {**meta, "wall_time_s": 300.0, "where": "local:2", "git": {"commit": "b" * 40}},
+                "tasks": serial["tasks"]}
+    out = parallel_table(serial, parallel)
+    assert "| local:2 | 300 s | 0.5 |" in out and "Speed-up 2.00x" in out and "yes, exactly" in out
+    changed = {**parallel, "tasks": {"wam4": {"center": {"ilqg": {"total_cost": {"mean": 97.6}}}}}}
+    assert "apart from timings: no" in parallel_table(serial, changed)

@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from wam_ofc_gym.cli import main
+from wam_ofc_gym.compare import without_timings
 from wam_ofc_gym.metrics import contact_profile
 from wam_ofc_gym.reproduce import CONTROLLERS, gain_profile
 
@@ -114,18 +115,6 @@ def test_quick_run_agrees_with_the_committed_reference(quick_run):
         load_results(quick_run / "missing.json")
 
 
-def _without_timings(obj):
-    """results.json without the wall-clock numbers (and where it ran), which differ run to run."""
-    import re
-
-    pat = re.compile(r"time|wall|loadavg|^where$|_s$")
-    if isinstance(obj, dict):
-        return {k: _without_timings(v) for k, v in obj.items() if not pat.search(k)}
-    if isinstance(obj, list):
-        return [_without_timings(v) for v in obj]
-    return obj
-
-
 def test_quick_reproduce_on_a_local_cluster_gives_the_serial_results(quick_run, tmp_path):
     pytest.importorskip("distributed")
     out = tmp_path / "w2"
@@ -133,7 +122,7 @@ def test_quick_reproduce_on_a_local_cluster_gives_the_serial_results(quick_run, 
     serial = json.loads((quick_run / "results.json").read_text())
     local = json.loads((out / "results.json").read_text())
     assert serial["meta"]["where"] == "serial" and local["meta"]["where"] == "local:2"
-    assert _without_timings(local) == _without_timings(serial)
+    assert without_timings(local) == without_timings(serial)
     assert serial["tasks"]["wam4"]["center"]["ilqg"]["energy_abs"]["mean"] > 0  # the comparison is not vacuous
     assert (out / "policies" / "wam4_center.npz").is_file() and (out / "results.md").is_file()
 

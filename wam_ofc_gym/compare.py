@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -33,6 +34,19 @@ class Difference:
 
     def __str__(self) -> str:
         return f"{self.where}: run {self.run:.6g}, reference {self.reference:.6g} (tolerance {self.tolerance:.3g})"
+
+
+_RUN_KEYS = re.compile(r"time|wall|loadavg|^where$|_s$|^git$")
+
+
+def without_timings(obj):
+    """A results dict (or part of one) without what differs from run to run of the same code: wall-clock
+    numbers, the load, where it ran and the git commit. Two runs of one reproduction agree exactly on the rest."""
+    if isinstance(obj, dict):
+        return {k: without_timings(v) for k, v in obj.items() if not _RUN_KEYS.search(k)}
+    if isinstance(obj, list):
+        return [without_timings(v) for v in obj]
+    return obj
 
 
 def load_results(path) -> dict:

@@ -7,6 +7,10 @@ The README quotes two kinds of figures, both produced by commands and committed 
   and optimality against Crocoddyl);
 * ``reference/bench_env.jsonl`` (beside it): ``(python bench/env_speed.py; python bench/ppo_vec_speed.py) >
   reference/bench_env.jsonl`` (env and vector env throughput, PPO decisions/s; :func:`throughput_tables`).
+* ``reference/library_warm_wam4.json`` / ``_wam7.json`` (beside it): ``python bench/library_warm.py --lib LIB
+  --held-out 20 > ...`` (library-warm against cold solves; :func:`library_table`).
+* ``reference/workers2/results.json`` (beside ``results.json``): ``wam-ofc reproduce --out reference/workers2
+  --workers 2`` (the same reproduction on a 2-process LocalCluster; :func:`parallel_table`).
 
 :func:`update_readme` rewrites the blocks between ``<!-- generated:NAME -->`` and ``<!-- /generated:NAME -->``
 in the README from those files, so that no number there is typed by hand; ``wam-ofc readme --check``
@@ -20,11 +24,15 @@ import math
 import re
 from pathlib import Path
 
-__all__ = ["BLOCKS", "ENV_BENCH", "bench_tables", "claims_list", "load_bench", "mpc_table", "reproduction_table",
-           "throughput_tables", "update_readme"]
+__all__ = ["BLOCKS", "ENV_BENCH", "LIBRARY_BENCH", "PARALLEL_RESULTS", "bench_tables", "claims_list", "library_table",
+           "load_bench", "mpc_table", "parallel_table", "reproduction_table", "throughput_tables", "update_readme"]
 
 #: File name of the throughput bench lines, looked up beside the solver bench file.
 ENV_BENCH = "bench_env.jsonl"
+#: Files of ``bench/library_warm.py``'s JSON line per arm, looked up beside the solver bench file.
+LIBRARY_BENCH = ("library_warm_wam4.json", "library_warm_wam7.json")
+#: The reproduction run on 2 workers, looked up beside ``results.json``.
+PARALLEL_RESULTS = Path("workers2") / "results.json"
 
 _TASK_LABEL = {"wam4": "4-DoF (II)", "wam7": "7-DoF (III)", "wam7pose": "7-DoF pose (IV)"}
 
@@ -198,6 +206,41 @@ def throughput_tables(lines: list[dict]) -> str:
     return "\n".join(out).rstrip()
 
 
+def library_table(lines: list[dict]) -> str:
+    """The README's library table from ``bench/library_warm.py``'s lines (one per arm): median cold, warm
+    (``default`` = ``ILQGPolicy(init=LIB)``) and tight-warm solve times, speed-ups and cost gaps."""
+    out = ["| arm | library entries | median nearest entry | median solve: cold / default warm / tight warm "
+           "| median speed-up: default (tight) | cost gap (warm - cold) / cold: median, worst | warm converged "
+           "| 1-min load |", "|---|---|---|---|---|---|---|---|"]
+    for ln in lines:
+        dft, tight = ln["default"], ln["tight"]
+        out.append(f"| {ln['env_id']} | {ln['library_entries']} | {1e3 * ln['median_nearest_m']:.0f} mm | "
+                   f"{ln['median_cold_s']:.2f} / {dft['median_s']:.2f} / {tight['median_s']:.2f} s | "
+                   f"**{dft['median_speedup']:.1f}x** ({tight['median_speedup']:.1f}x) | "
+                   f"{100 * dft['median_gap']:+.3f} %, {100 * dft['max_gap']:+.2f} % | "
+                   f"{dft['converged']} of {ln['held_out']} | {ln['loadavg_1min']:.1f} |")
+    return "\n".join(out)
+
+
+def parallel_table(serial: dict, parallel: dict) -> str:
+    """Wall times of the serial reproduction (``serial`` results.json) and of the same run on 2 workers
+    (``parallel``), their ratio, and whether the two agree outside their timings
+    (:func:`~wam_ofc_gym.compare.without_timings`: every number but wall times, load, place and commit)."""
+    from .compare import without_timings
+
+    same = without_timings(parallel) == without_timings(serial)
+    ts, tp = serial["meta"]["wall_time_s"], parallel["meta"]["wall_time_s"]
+    return "\n".join([
+        "| run | where | wall time | 1-min load at its end |", "|---|---|---|---|",
+        f"| `wam-ofc reproduce --out reference` | {serial['meta'].get('where', 'serial')} | {ts:.0f} s | "
+        f"{serial['meta']['loadavg_1min']:.1f} |",
+        f"| `wam-ofc reproduce --out reference/workers2 --workers 2` | {parallel['meta'].get('where', '?')} | "
+        f"{tp:.0f} s | {parallel['meta']['loadavg_1min']:.1f} |",
+        "", f"Speed-up {ts / tp:.2f}x; the two results agree apart from timings: "
+        f"{'yes, exactly' if same else 'no'} (commits {serial['meta']['git']['commit'][:7]} / "
+        f"{parallel['meta']['git']['commit'][:7]})."])
+
+
 #: README blocks and the function generating each (from the reproduction results and the bench lines).
 BLOCKS = {
     "reproduction": lambda results, bench: reproduction_table(results) + "\n\n" + (
@@ -225,6 +268,14 @@ def update_readme(readme: str | Path, results: str | Path, bench: str | Path, ch
     if env_bench.exists():
         env_lines = load_bench(env_bench)
         blocks["throughput"] = lambda results, bench: throughput_tables(env_lines)
+    lib_files = [Path(bench).with_name(n) for n in LIBRARY_BENCH]
+    if all(f.exists() for f in lib_files):
+        lib_lines = [ln for f in lib_files for ln in load_bench(f)]
+        blocks["library"] = lambda results, bench: library_table(lib_lines)
+    par = Path(results).parent / PARALLEL_RESULTS
+    if par.exists():
+        par_res = json.loads(par.read_text())
+        blocks["parallel"] = lambda results, bench: parallel_table(results, par_res)
     for name, make in blocks.items():
         pat = re.compile(rf"(<!-- generated:{name} -->\n)(.*?)(<!-- /generated:{name} -->)", re.S)
         if not pat.search(new):
