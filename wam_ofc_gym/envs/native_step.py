@@ -237,19 +237,10 @@ def step(env, ns: NativeStep, action):
 
 def _terminal(env, out, views, energy, joint, vel, soft, dist, diverged):
     """The last step of an episode: the terminal cost (unless diverged) and the end-of-episode info."""
-    from .stepping import end_of_episode
+    from .stepping import end_of_episode, step_reward
 
-    position = velocity = orientation = 0.0
-    if not diverged:
-        t = env.cost.terminal_terms(np.concatenate([env._qpos, env._qvel]))
-        position, velocity, orientation = t["position"], t["velocity"], t["orientation"]
-        joint += t["joint_limit"]
-        vel += t["velocity_limit"]
-        soft += t["soft_start_stop"]
-    energy, joint, vel, soft = -energy, -joint, -vel, -soft
-    position, velocity, orientation = -position, -velocity, -orientation
-    reward = 0.0 + energy + joint + vel + soft + position + velocity + orientation
-    env._total_cost -= reward
+    reward, (energy, joint, vel, soft, position, velocity, orientation) = step_reward(
+        env, energy, joint, vel, soft, not diverged)
     info = {
         "reward_energy": energy, "reward_joint_limit": joint, "reward_velocity_limit": vel,
         "reward_soft_start_stop": soft, "reward_position": position, "reward_velocity": velocity,

@@ -66,6 +66,25 @@ def end_of_episode(env, info: dict, diverged: bool, stacklevel: int = 4) -> None
                       "ends here (info['diverged'])", checks.DivergenceWarning, stacklevel=stacklevel)
 
 
+def step_reward(env, energy: float, joint: float, vel: float, soft: float, terminal: bool):
+    """The env step's reward from its summed stage costs (energy, joint limit, velocity limit, soft start/stop;
+    eqs. 3, 12-15, already times dt), plus, when ``terminal``, the terminal terms at the env's current state.
+    Adds the cost to the episode total. Returns ``(reward, terms)``: terms are the seven reward components of
+    :data:`~wam_ofc_gym.envs.reach.REWARD_TERMS` (negated costs), summed left to right from 0.0 (Python 3.11's
+    ``sum(info.values())`` of the reference; 3.12's sum compensates). Shared by the Python and compiled steps."""
+    position = velocity = orientation = 0.0
+    if terminal:
+        t = env.cost.terminal_terms(np.concatenate([env._qpos, env._qvel]))
+        position, velocity, orientation = t["position"], t["velocity"], t["orientation"]
+        joint += t["joint_limit"]
+        vel += t["velocity_limit"]
+        soft += t["soft_start_stop"]
+    terms = (-energy, -joint, -vel, -soft, -position, -velocity, -orientation)
+    reward = 0.0 + terms[0] + terms[1] + terms[2] + terms[3] + terms[4] + terms[5] + terms[6]
+    env._total_cost -= reward
+    return reward, terms
+
+
 def check_steppable(env) -> None:
     """``RuntimeError`` if the episode of ``env`` has ended (horizon reached or diverged)."""
     if env._k >= env.horizon:
@@ -101,7 +120,7 @@ def _step(env, action):
     else:
         u = checks.check_action(a, env._ctrl_low, env._ctrl_high)
     m, d, cost, c = env.model, env.data, env.cost, env._step_constants
-    qpos, qvel, x, e = env._qpos, env._qvel, env._x_buf, env._e_buf
+    qpos, x, e = env._qpos, env._x_buf, env._e_buf
     ep, ev, xv = env._e_q, env._e_qd, env._x_qd
     energy = joint = vel = soft = 0.0
     peak_force = 0.0
@@ -155,18 +174,9 @@ def _step(env, action):
         env._diverged = checks.divergence_reason(m, d, obs, env._obs_bound, env.obs_slices, env._mj_messages)
     diverged = env._diverged is not None
     terminated = env._k >= env.horizon or diverged
-    position = velocity = orientation = 0.0
-    if terminated and not diverged:  # no terminal cost for a diverged (meaningless) state
-        t = cost.terminal_terms(np.concatenate([qpos, qvel]))
-        position, velocity, orientation = t["position"], t["velocity"], t["orientation"]
-        joint += t["joint_limit"]
-        vel += t["velocity_limit"]
-        soft += t["soft_start_stop"]
-    energy, joint, vel, soft = -energy, -joint, -vel, -soft
-    position, velocity, orientation = -position, -velocity, -orientation
-    # left to right from 0.0: Python 3.11's sum(info.values()) of the reference (3.12's sum compensates)
-    reward = 0.0 + energy + joint + vel + soft + position + velocity + orientation
-    env._total_cost -= reward
+    # no terminal cost for a diverged (meaningless) state
+    reward, (energy, joint, vel, soft, position, velocity, orientation) = step_reward(
+        env, energy, joint, vel, soft, terminated and not diverged)
     cd = cost.data
     cd.qpos[:] = qpos
     mujoco.mj_kinematics(m, cd)
