@@ -1,52 +1,22 @@
 """train/guided.py's teacher plans its targets as independent jobs: the same plans serially and on Dask."""
 
-import json
-import subprocess
-import sys
-import time
-
 import numpy as np
 import pytest
+from dask_servers import scheduler_and_workers
 
 from wam_ofc_gym.wrappers import RLEnvSpec
-
-
-def _start(args, tmp_path, name):
-    log = open(tmp_path / f"{name}.log", "w")
-    return subprocess.Popen([sys.executable, "-m", *args], cwd=tmp_path, stdout=log, stderr=subprocess.STDOUT)
 
 
 def test_teacher_plans_serial_equal_a_two_worker_cluster(tmp_path):
     """A scheduler and two workers on 127.0.0.1 (ended by pid); the teacher's plans there are the serial ones
     bit for bit, and the teacher acts from them without solving again."""
-    distributed = pytest.importorskip("distributed")
+    pytest.importorskip("distributed")
     from train.guided import Teacher, teacher_where
 
     spec = RLEnvSpec(env_id="WamReach4-v0", frame_skip=10, gravity_compensated=True, torque_limit=15.0)
     serial = Teacher(spec, 2, np.random.default_rng(1), workers=0)
-    sched_file = tmp_path / "scheduler.json"
-    procs = [_start(["distributed.cli.dask_scheduler", "--host", "127.0.0.1", "--port", "0", "--no-dashboard",
-                     "--scheduler-file", str(sched_file)], tmp_path, "scheduler")]
-    try:
-        for _ in range(300):
-            if sched_file.exists() and sched_file.stat().st_size:
-                break
-            time.sleep(0.1)
-        address = json.loads(sched_file.read_text())["address"]
-        for i in range(2):
-            procs.append(_start(["distributed.cli.dask_worker", address, "--nthreads", "1", "--no-nanny",
-                                 "--host", "127.0.0.1", "--no-dashboard"], tmp_path, f"worker{i}"))
-        with distributed.Client(address, timeout=30) as c:
-            c.wait_for_workers(2, timeout=60)
+    with scheduler_and_workers(tmp_path) as (address, procs):
         remote = Teacher(spec, 2, np.random.default_rng(1), **teacher_where(None, address))
-    finally:
-        for p in reversed(procs):
-            if p.poll() is None:
-                p.terminate()
-                try:
-                    p.wait(10)
-                except subprocess.TimeoutExpired:
-                    p.kill()
     np.testing.assert_array_equal(serial.targets, remote.targets)
     assert len(remote.plans) == 2 and remote.plan_costs == serial.plan_costs
     for a, b in zip(serial.plans, remote.plans):

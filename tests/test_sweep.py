@@ -4,13 +4,12 @@ and on a separate scheduler whose worker is killed mid-sweep."""
 import json
 import os
 import signal
-import subprocess
-import sys
 import threading
 import time
 
 import numpy as np
 import pytest
+from dask_servers import scheduler_and_workers
 
 from wam_ofc_gym.cli import main
 from wam_ofc_gym.rollout import run_trials
@@ -115,29 +114,11 @@ def test_local_cluster_gives_the_serial_table(tmp_path):
     assert (tmp_path / "local" / "results.csv").read_text() == _serial(tmp_path)
 
 
-def _start(args, tmp_path, name):
-    log = open(tmp_path / f"{name}.log", "w")
-    return subprocess.Popen([sys.executable, "-m", *args], cwd=tmp_path, stdout=log, stderr=subprocess.STDOUT)
-
-
 def test_remote_scheduler_survives_a_killed_worker_with_the_same_table(tmp_path):
     """A scheduler and two worker processes on 127.0.0.1 (no nanny: a killed worker stays dead); one worker is
     SIGKILLed once the first job is stored; its jobs run on the other and the table is the serial one."""
-    distributed = pytest.importorskip("distributed")
-    sched_file = tmp_path / "scheduler.json"
-    procs = [_start(["distributed.cli.dask_scheduler", "--host", "127.0.0.1", "--port", "0", "--no-dashboard",
-                     "--scheduler-file", str(sched_file)], tmp_path, "scheduler")]
-    try:
-        for _ in range(300):
-            if sched_file.exists() and sched_file.stat().st_size:
-                break
-            time.sleep(0.1)
-        address = json.loads(sched_file.read_text())["address"]
-        for i in range(2):
-            procs.append(_start(["distributed.cli.dask_worker", address, "--nthreads", "1", "--no-nanny",
-                                 "--host", "127.0.0.1", "--no-dashboard"], tmp_path, f"worker{i}"))
-        with distributed.Client(address, timeout=30) as c:
-            c.wait_for_workers(2, timeout=60)
+    pytest.importorskip("distributed")
+    with scheduler_and_workers(tmp_path) as (address, procs):
         out = tmp_path / "remote"
         killed = {}
 
@@ -157,11 +138,3 @@ def test_remote_scheduler_survives_a_killed_worker_with_the_same_table(tmp_path)
         assert killed and killed["done_before"] < 24 and procs[1].wait(5) == -signal.SIGKILL
         assert r["where"] == address and r["ran"] == 24
         assert (out / "results.csv").read_text() == _serial(tmp_path, spec)
-    finally:
-        for p in reversed(procs):
-            if p.poll() is None:
-                p.terminate()
-                try:
-                    p.wait(10)
-                except subprocess.TimeoutExpired:
-                    p.kill()
