@@ -541,9 +541,9 @@ def test_sb3_agent_without_sidecar(agents, tmp_path):
     (["evaluate", "{tmp}/file.txt"], 1, "is not an .npz archive"),
     (["evaluate", "{tmp}/missing.npz"], 1, "no file"),
     (["compare", "--controllers", "ilqg,nope"], 2, "unknown controller(s) ['nope']"),
-    (["compare", "--controllers", "ilqg,{tmp}/missing.zip"], 1, "no SB3 agent file"),
+    (["compare", "--controllers", "ilqg,{tmp}/missing.zip"], 1, "no SB3 agent file or directory"),
     (["reproduce", "--tasks", "bogus", "--out", "{tmp}/out"], 2, "unknown task(s) ['bogus']"),
-    (["reproduce", "--rl", "{tmp}/missing.zip", "--out", "{tmp}/out"], 1, "no SB3 agent file"),
+    (["reproduce", "--rl", "{tmp}/missing.zip", "--out", "{tmp}/out"], 1, "no SB3 agent file or directory"),
     (["reproduce", "--out", "{tmp}/file.txt"], 1, "exists and is not a directory"),
 ])
 def test_cli_errors_are_one_line(argv, code, fragment, tmp_path, capsys):

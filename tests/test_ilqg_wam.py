@@ -136,6 +136,30 @@ def test_frame_skip_plans_in_env_steps():
     env.close()
 
 
+def test_refined_plan_on_a_coarse_grid_executes_as_planned():
+    """ILQGPolicy(refine="stiction") on 20 ms decisions: the paper's plan (eq. 10 friction) leaves the arm moving
+    at the end on the plant, whose Coulomb friction has stiction, so its executed cost is far above its plan's;
+    the plan refined on rollouts with the plant's friction executes within 1 % of its own cost and costs less
+    than the paper's plan executed, and the paper's plan it started from is recorded."""
+    env = gym.make("WamReach4-v0", frame_skip=10)
+    runs = {}
+    for refine in (None, "stiction"):
+        pol = ILQGPolicy(env, multires=True, coarse_dt=0.04, refine=refine)
+        tr = run_episode(env, pol, seed=0, options={"target": "center"})
+        runs[refine] = (pol.plan, tr.info["total_cost"], float(np.linalg.norm(tr.qd[-1])))
+    (paper, paper_exec, paper_speed), (ref, ref_exec, ref_speed) = runs[None], runs["stiction"]
+    assert paper_exec > 1.5 * paper.cost and paper_speed > 0.05  # rad/s: still moving at the end
+    assert ref_exec == pytest.approx(ref.cost, rel=0.01) and ref_speed < 0.02
+    assert ref_exec < 0.6 * paper_exec
+    assert ref.stats["paper_plan_cost"] == pytest.approx(paper.cost)
+    assert ref.stats["refine_iterations"] >= 1
+    with pytest.raises(ValueError, match="refine"):
+        ILQGPolicy(env, refine="coulomb")
+    with pytest.raises(ValueError, match="rollout_coulomb"):
+        ILQGPolicy(env, refine="stiction", dynamics={"rollout_coulomb": "stiction"})
+    env.close()
+
+
 # ------------------------------------------------------------------ files
 def test_save_load_roundtrip_and_mismatch(env4, policy4, tmp_path):
     pol, plans = policy4

@@ -220,11 +220,13 @@ def tensorboard_dir(run: Path) -> str | None:
     return str(run / "tb")
 
 
-def train(args: TrainArgs, algo: str, algo_cls, algo_kwargs_override: dict | None = None, pretrain=None):
+def train(args: TrainArgs, algo: str, algo_cls, algo_kwargs_override: dict | None = None, pretrain=None,
+          more_callbacks=None):
     """Run one training: build envs from hyperparams.yml + ``args``, learn, save ``<run>/agent.zip``.
 
     ``pretrain(model, spec, run) -> dict``, if given, runs after the model is built and before ``learn``
     (``train/guided.py``: imitation of ILQG); its dict is stored under ``"pretrain"`` in ``summary.json``.
+    ``more_callbacks() -> list``, if given, is called after ``pretrain``: SB3 callbacks added to ``learn``'s.
 
     Writes into the run directory: ``agent.zip`` (final model), ``best_model.zip`` (best evaluation),
     ``checkpoints/``, one JSON sidecar ``rl_spec.json`` (env id, frame_skip, wrappers, obs/action sizes:
@@ -255,8 +257,9 @@ def train(args: TrainArgs, algo: str, algo_cls, algo_kwargs_override: dict | Non
     (run / "checkpoints").mkdir(exist_ok=True)
     spec.write(run / "checkpoints" / DIR_SIDECAR)
     spec.save(run / "agent.zip")
-    (run / "args.json").write_text(json.dumps({"args": dataclasses.asdict(args), "env": env_cfg, "algo": algo_kwargs},
-                                              indent=2, default=str) + "\n")
+    command = f"python -m train.{Path(sys.argv[0]).stem} " + " ".join(sys.argv[1:])  # as typed, for the record
+    (run / "args.json").write_text(json.dumps({"command": command, "args": dataclasses.asdict(args), "env": env_cfg,
+                                               "algo": algo_kwargs}, indent=2, default=str) + "\n")
     print(f"run {run}: {json.dumps(env_cfg)}\n{algo}: {json.dumps(algo_kwargs, default=str)}", file=sys.stderr)
 
     model = algo_cls("MlpPolicy", venv, seed=args.seed, device="cpu", verbose=args.verbose,
@@ -267,14 +270,15 @@ def train(args: TrainArgs, algo: str, algo_cls, algo_kwargs_override: dict | Non
         pre = {**pretrain(model, spec, run), "wall_time_s": round(time.time() - t_pre, 1)}
     t0 = time.time()
     if env_cfg["total_timesteps"] > 0:
-        model.learn(env_cfg["total_timesteps"], callback=callbacks(args, spec, run, n_envs), progress_bar=args.progress_bar)
+        cbs = callbacks(args, spec, run, n_envs) + (more_callbacks() if more_callbacks is not None else [])
+        model.learn(env_cfg["total_timesteps"], callback=cbs, progress_bar=args.progress_bar)
     wall = max(time.time() - t0, 1e-9)
     model.save(run / "agent.zip")
     summary = {
         "run": str(run), "algo": algo, "env_id": args.env_id, "decisions": int(model.num_timesteps),
         "plant_steps": int(model.num_timesteps) * spec.frame_skip, "wall_time_s": round(wall, 1),
         "decisions_per_s": round(model.num_timesteps / wall, 1), "torch_threads": args.torch_threads,
-        "n_envs": n_envs, "pid": os.getpid(),
+        "n_envs": n_envs, "pid": os.getpid(), "loadavg_1min": round(os.getloadavg()[0], 2),
     }
     if pre is not None:
         summary["pretrain"] = pre

@@ -51,6 +51,9 @@ class Args(TrainArgs):
 
     n_targets: int = 64
     """random training targets with one ILQG plan each"""
+    teacher_refine: bool = True
+    """refine each teacher plan on rollouts with the plant's stiction (ILQGPolicy(refine="stiction")); without it
+    the paper's plan on the decision grid leaves the arm moving at the end (about 2x the cost)"""
     workers: int | None = None
     """plan the targets on a Dask LocalCluster of N processes (default: the core count when Dask, the [cluster]
     extra, is installed, else serially; 0: serially in this process); the plans are the same either way"""
@@ -82,6 +85,12 @@ class Args(TrainArgs):
     """PPO clip range for fine-tuning"""
     finetune_target_kl: float = 0.01
     """PPO's target_kl for fine-tuning: stop an update's epochs once the KL divergence passes 1.5x this (0: off)"""
+    freeze_log_std: bool = False
+    """keep PPO's log std at --finetune-log-std during fine-tuning (not learned)"""
+    anchor_steps: int = 0
+    """after each PPO update, this many Adam minibatch steps of the imitation loss on the DAgger data (0: off)"""
+    anchor_lr: float = 1e-4
+    """Adam learning rate of those imitation steps"""
 
 
 def action_label(u: np.ndarray, g: np.ndarray, low: np.ndarray, high: np.ndarray) -> np.ndarray:
@@ -104,6 +113,11 @@ class Teacher:
         workers, scheduler: where the plans are solved (:func:`wam_ofc_gym.cluster.run_jobs`): ``workers=0``
             serially here, ``N`` a Dask LocalCluster of N processes, ``scheduler`` an existing Dask cluster
             (each plan is one :func:`~wam_ofc_gym.library.plan_job`; the plans are the same everywhere).
+        refine: refine each plan on rollouts with the plant's true Coulomb friction
+            (:class:`~wam_ofc_gym.policies.ilqg.ILQGPolicy` ``refine="stiction"``; default). At 20 ms decisions
+            the paper's plans leave the 4-DoF arm moving at the end (final speed ~0.2 rad/s, executed cost about
+            2x the plan's); the refined plans execute as planned (86.6 / 102.1 / 101.9 on center / left / right,
+            below ILQG's 97.5 / 114.8 / 115.1 at 500 Hz).
 
     Attributes:
         targets: (n_targets, 3) target positions, m. plans: their
@@ -112,7 +126,7 @@ class Teacher:
     """
 
     def __init__(self, spec, n_targets: int, rng: np.random.Generator, *, workers: int | None = 0,
-                 scheduler: str | None = None):
+                 scheduler: str | None = None, refine: bool = True):
         import gymnasium as gym
 
         from wam_ofc_gym.library import install_plan, plan_targets
@@ -127,7 +141,11 @@ class Teacher:
         self.perturbations = trial_perturbations(u.model.nu)
         plan_dt = spec.frame_skip * float(u.model.opt.timestep)
         coarse = plan_dt * max(1, int(round(0.04 / plan_dt)))
-        options = {"multires": True, "coarse_dt": coarse}
+        # the 4-DoF arm: coarse-to-fine from a 40 ms grid; the 7-DoF arm's light wrist needs the direct solve
+        # (ILQGPolicy's automatic choice: a 40 ms coarse plan of it diverges)
+        options = {"multires": True, "coarse_dt": coarse} if u.model.nv == 4 else {}
+        if refine:
+            options["refine"] = "stiction"
         self.policy = ILQGPolicy(self.env, cache_size=len(self.targets) + 1, **options)
         # every target planned once from the nominal start q0, each an independent job (the same plans serially
         # and on any Dask cluster)
@@ -217,13 +235,14 @@ def make_pretrain(args: Args):
     """The ``pretrain`` hook of :func:`train.common.train`: teacher, DAgger, critic fit; returns its stats."""
 
     where = teacher_where(args.workers, args.scheduler)  # checked before any training
+    data: dict = {}  # the aggregated DAgger data, for the imitation anchor of the fine-tuning
 
     def pretrain(model, spec, run: Path) -> dict:
         import torch
 
         rng = np.random.default_rng(args.seed)
         t0 = time.time()
-        teacher = Teacher(spec, args.n_targets, rng, **where)
+        teacher = Teacher(spec, args.n_targets, rng, **where, refine=args.teacher_refine)
         targets = teacher.targets
         t_plan = time.time() - t0
         policy = model.policy
@@ -254,6 +273,8 @@ def make_pretrain(args: Args):
 
         with torch.no_grad():
             policy.log_std.fill_(args.finetune_log_std)
+        policy.log_std.requires_grad_(not args.freeze_log_std)
+        data["obs"], data["labels"] = O, A
         model.save(run / "agent_bc.zip")
         spec.save(run / "agent_bc.zip")
 
@@ -283,7 +304,56 @@ def make_pretrain(args: Args):
                 "plan_cost_mean": round(float(np.mean(teacher.plan_costs)), 2), "dagger": rounds,
                 "critic_mse": critic}
 
-    return pretrain
+    def anchor() -> list:
+        if args.anchor_steps <= 0:
+            return []
+        return [imitation_anchor_class()(data["obs"], data["labels"], args.anchor_steps, args.anchor_lr, args.bc_batch, args.seed)]
+
+    return pretrain, anchor
+
+
+def imitation_anchor_class():
+    """The SB3 callback class ``ImitationAnchor`` (built on first use: SB3 is the [rl] extra)."""
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    class ImitationAnchor(BaseCallback):
+        """Keeps the fine-tuned policy near the teacher: after each PPO update (at the start of the next rollout),
+        ``steps`` Adam minibatch steps of the imitation loss (mean squared error of the policy's mean action to the
+        teacher's labels, agent units) on the aggregated DAgger data, as in demonstration-augmented policy
+        gradients (Rajeswaran et al., RSS 2018). ``obs``: (M, n_obs), ``labels``: (M, nu) tensors."""
+
+        def __init__(self, obs, labels, steps: int, lr: float, batch: int, seed: int):
+            super().__init__()
+            self.obs, self.labels, self.steps, self.lr, self.batch, self.seed = obs, labels, steps, lr, batch, seed
+            self.rollouts = 0
+
+        def _init_callback(self) -> None:
+            import torch
+
+            p = self.model.policy
+            self.params = list(p.mlp_extractor.policy_net.parameters()) + list(p.action_net.parameters())
+            self.opt = torch.optim.Adam(self.params, lr=self.lr)
+            self.gen = torch.Generator().manual_seed(self.seed)
+
+        def _on_rollout_start(self) -> None:
+            import torch
+
+            self.rollouts += 1
+            if self.rollouts == 1:  # no PPO update yet
+                return
+            p = self.model.policy
+            for _ in range(self.steps):
+                idx = torch.randint(len(self.obs), (self.batch,), generator=self.gen)
+                loss = ((p.get_distribution(self.obs[idx]).distribution.mean - self.labels[idx]) ** 2).mean()
+                self.opt.zero_grad()
+                loss.backward()
+                self.opt.step()
+            self.logger.record("train/imitation_anchor_mse", float(loss.item()))
+
+        def _on_step(self) -> bool:
+            return True
+
+    return ImitationAnchor
 
 
 def main(argv: list[str] | None = None, args: Args | None = None):
@@ -300,7 +370,8 @@ def main(argv: list[str] | None = None, args: Args | None = None):
     override = {"learning_rate": lr, "clip_range": args.finetune_clip}
     if args.finetune_target_kl > 0:
         override["target_kl"] = args.finetune_target_kl
-    return train(args, "ppo", PPO, override, pretrain=make_pretrain(args))
+    pretrain, anchor = make_pretrain(args)
+    return train(args, "ppo", PPO, override, pretrain=pretrain, more_callbacks=anchor)
 
 
 if __name__ == "__main__":

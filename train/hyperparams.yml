@@ -55,4 +55,11 @@ WamReach4-v0:
 
 WamReach7-v0:
   sac: *sac-defaults
-  ppo: *ppo-defaults
+  ppo:
+    <<: *ppo-defaults
+    env:
+      <<: *env-defaults
+      n_envs: 8
+      frame_skip: 5           # 10 ms decisions: at 20 ms ILQG's own plans of the light wrist diverge
+      torque_limit: 25.0      # N m about g(q); the elbow of ILQG's 7-DoF plans needs up to 21 N m
+      shaping: position

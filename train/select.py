@@ -61,7 +61,9 @@ def main(argv=None) -> dict:
         paper = [run_episode(env, policy, t)["total_cost"] for t in PAPER_TARGETS]
         rows.append({"file": str(f.relative_to(run)), "validation_mean_cost": round(float(np.mean(val)), 2),
                      "validation_median_cost": round(float(np.median(val)), 2),
-                     "paper_mean_cost": round(float(np.mean(paper)), 2)})
+                     "validation_max_cost": round(float(np.max(val)), 2),
+                     "paper_mean_cost": round(float(np.mean(paper)), 2),
+                     "paper_costs": dict(zip(PAPER_TARGETS, (round(float(c), 2) for c in paper)))})
         print(json.dumps(rows[-1]), flush=True)
     best = min(rows, key=lambda r: r["validation_mean_cost"])
     src = run / best["file"]
@@ -70,6 +72,8 @@ def main(argv=None) -> dict:
         f.write(src.read_bytes())
     RLEnvSpec.load(src).save(dst)
     choice = {"selected": best["file"], "copied_to": str(dst), "validation_targets": a.n_targets, "seed": a.seed}
+    with atomic_open(run / "selection.json", "w") as f:  # read by train/ship.py
+        f.write(json.dumps({**choice, "candidates": rows}, indent=1) + "\n")
     print(json.dumps(choice))
     return choice
 

@@ -130,8 +130,8 @@ def _check_output(path, flag: str, *, directory: bool = False) -> Path:
 
 def _check_agent(name: str) -> Path:
     path = Path(name)
-    if not path.is_file():
-        raise CliError(f"no SB3 agent file {name!r}")
+    if not (path.is_file() or path.is_dir()):
+        raise CliError(f"no SB3 agent file or directory {name!r}")
     return path
 
 
@@ -143,8 +143,8 @@ def cmd_reproduce(a) -> int:
     from .reproduce import reproduce
 
     _check_output(a.out, "--out", directory=True)
-    if a.rl is not None:
-        _check_agent(a.rl)
+    for name in a.rl or ():
+        _check_agent(name)
     ref = None
     if a.compare is not None:
         from .compare import load_results
@@ -152,7 +152,8 @@ def cmd_reproduce(a) -> int:
         ref = load_results(a.compare)  # checked before the run
     res = reproduce(a.out, quick=a.quick, n_trials=a.trials, seed=a.seed, tasks=a.tasks, progress=not a.no_progress,
                     plots=not a.no_plots, rl_model=a.rl, rl_trusted=a.trust_agent,
-                    workers=0 if a.workers is None and a.scheduler is None else a.workers, scheduler=a.scheduler)
+                    workers=0 if a.workers is None and a.scheduler is None else a.workers, scheduler=a.scheduler,
+                    studies=not a.tables_only)
     print(f"wrote {Path(a.out) / 'results.json'} and {Path(a.out) / 'results.md'} "
           f"in {res['meta']['wall_time_s']:.0f} s")
     for c in res["claims"]:
@@ -317,8 +318,13 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--tasks", type=_tasks, default=None, help="comma-separated subset of wam4,wam7,wam7pose")
     r.add_argument("--no-progress", action="store_true", help="no progress bar")
     r.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
-    r.add_argument("--rl", default=None, help="an SB3 agent .zip (train/) to add as the 'rl' controller")
+    r.add_argument("--rl", nargs="+", default=None, metavar="AGENT",
+                   help="SB3 agents (.zip files of train/, or directories of them, e.g. agents/) to add as the "
+                        "controllers 'rl:<file stem>'")
     r.add_argument("--trust-agent", **trust)
+    r.add_argument("--tables-only", action="store_true",
+                   help="only the tables (every controller and agent on every target of --tasks): no Fig. 4, "
+                        "compliance, MPC and noise studies")
     r.add_argument("--compare", default=None, metavar="REF",
                    help="a reference results.json (e.g. reference/results.json): print where this run differs from it "
                         "beyond the tolerances of wam_ofc_gym.compare (exit status 1 if anywhere)")

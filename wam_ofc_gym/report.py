@@ -11,6 +11,8 @@ The README quotes two kinds of figures, both produced by commands and committed 
   --held-out 20 > ...`` (library-warm against cold solves; :func:`library_table`).
 * ``reference/workers2/results.json`` (beside ``results.json``): ``wam-ofc reproduce --out reference/workers2
   --workers 2`` (the same reproduction on a 2-process LocalCluster; :func:`parallel_table`).
+* ``reference/rl/results.json`` and ``agents/*.train.json``: the shipped RL agents
+  (:mod:`wam_ofc_gym.report_rl`).
 
 :func:`update_readme` rewrites the blocks between ``<!-- generated:NAME -->`` and ``<!-- /generated:NAME -->``
 in the README from those files, so that no number there is typed by hand; ``wam-ofc readme --check``
@@ -276,6 +278,15 @@ def update_readme(readme: str | Path, results: str | Path, bench: str | Path, ch
     if par.exists():
         par_res = json.loads(par.read_text())
         blocks["parallel"] = lambda results, bench: parallel_table(results, par_res)
+    from .report_rl import RL_RESULTS, agents_table, load_agent_records, rl_table
+
+    rl = Path(results).parent / RL_RESULTS
+    if rl.exists():
+        rl_res = json.loads(rl.read_text())
+        blocks["rl"] = lambda results, bench: rl_table(rl_res)
+    records = load_agent_records(readme.parent / "agents")
+    if records:
+        blocks["agents"] = lambda results, bench: agents_table(records)
     for name, make in blocks.items():
         pat = re.compile(rf"(<!-- generated:{name} -->\n)(.*?)(<!-- /generated:{name} -->)", re.S)
         if not pat.search(new):

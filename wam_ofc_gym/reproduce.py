@@ -246,6 +246,54 @@ def fig4_plans(seed: int = 0) -> dict:
     return out
 
 
+def rl_controller_name(path: str | os.PathLike) -> str:
+    """The result key of an RL agent in ``results.json``: ``"rl:"`` + the file's stem (``agents/ppo_s1.zip`` ->
+    ``"rl:ppo_s1"``)."""
+    return "rl:" + Path(path).stem
+
+
+def rl_agents(rl_model, *, trusted: bool = False, env_ids=None) -> list[dict]:
+    """The RL agents of :func:`reproduce`'s ``rl_model`` (``None``, a path, a directory or a sequence of them):
+    one ``{"name", "path", "env_id", "sha256", "bytes"}`` per agent file, each loaded (and so checked) now.
+
+    Raises:
+        ValueError: a missing file, a directory without ``*.zip``, two agents with one name, an agent that
+            does not load, or (with ``env_ids``) one trained on an env none of the tasks uses.
+    """
+    import hashlib
+
+    from .policies.sb3 import SB3Policy
+
+    if rl_model is None:
+        return []
+    items = [rl_model] if isinstance(rl_model, (str, os.PathLike)) else list(rl_model)
+    files: list[Path] = []
+    for item in items:
+        p = Path(item)
+        if p.is_dir():
+            found = sorted(p.glob("*.zip"))
+            if not found:
+                raise ValueError(f"rl_model: the directory {p} holds no agent .zip")
+            files += found
+        elif p.is_file():
+            files.append(p)
+        else:
+            raise ValueError(f"rl_model: no agent file or directory {p}")
+    agents, names = [], {}
+    for f in files:
+        name = rl_controller_name(f)
+        if name in names:
+            raise ValueError(f"rl_model: {f} and {names[name]} would both be the controller {name!r}; rename one")
+        names[name] = f
+        env_id = SB3Policy.load(f, trusted=trusted).spec.env_id  # the whole agent checked now
+        if env_ids is not None and env_id not in env_ids:
+            raise ValueError(f"rl_model {f} was trained on {env_id!r}, which none of the tasks uses ({sorted(env_ids)})")
+        data = f.read_bytes()
+        agents.append({"name": name, "path": str(f), "env_id": env_id, "sha256": hashlib.sha256(data).hexdigest(),
+                       "bytes": len(data)})
+    return agents
+
+
 def _fmt(mean: float, std: float, digits: int = 3) -> str:
     return f"{mean:.{digits}f} ± {std:.{digits}f}"
 
@@ -263,6 +311,7 @@ def reproduce(
     rl_trusted: bool = False,
     workers: int | None = 0,
     scheduler: str | None = None,
+    studies: bool = True,
 ) -> dict:
     """Run the reproduction and write its files into ``out``; returns the results dict (also ``results.json``).
 
@@ -274,14 +323,18 @@ def reproduce(
         tasks: subset of :data:`TASKS` keys (default: all; ``("wam4",)`` with ``quick``).
         progress: show a progress bar (tqdm).
         plots: write the PNG figures (needs matplotlib, the ``[plot]`` extra).
-        rl_model: an SB3 agent saved by ``train/`` (``.zip`` with its sidecar): adds an ``"rl"`` controller
-            on the tasks of the env it was trained for (``ValueError`` if it fits none of them).
+        rl_model: SB3 agents saved by ``train/`` (``.zip`` files with their sidecars): one path, a directory of
+            them (every ``*.zip`` in it, e.g. ``agents/``) or a sequence of paths. Each adds a controller
+            ``"rl:<file stem>"`` (:func:`rl_controller_name`) on the tasks of the env it was trained for
+            (``ValueError`` if it fits none of them, or if two agents share a stem).
         rl_trusted: let :meth:`~wam_ofc_gym.policies.sb3.SB3Policy.load` unpickle the agent's pickled entries
             (runs code from the file; only for a file you trust).
         workers, scheduler: where the jobs (each table task and each study, :mod:`wam_ofc_gym.reproduce_jobs`)
             run: ``workers=0`` (default) serially here, ``N`` a Dask LocalCluster of N processes, ``scheduler``
             an existing Dask cluster (:func:`wam_ofc_gym.cluster.run_jobs`). The numbers are the same
             everywhere; only the timings (and ``meta.where``) differ.
+        studies: also run the studies (Fig. 4, compliance, the MPC and noise studies); ``False``: the tables
+            only (every controller, and the RL agents, on every target of ``tasks``), e.g. to compare agents.
 
     Every argument is checked before ``out`` is created.
     """
@@ -294,16 +347,10 @@ def reproduce(
     bad = [k for k in task_keys if k not in TASKS]
     if bad:
         raise ValueError(f"unknown task(s) {bad}; allowed: {list(TASKS)}")
-    rl_env_id = None
-    if rl_model is not None:
-        from .policies.sb3 import SB3Policy
-
-        rl_env_id = SB3Policy.load(rl_model, trusted=rl_trusted).spec.env_id  # the whole agent checked now
-        if rl_env_id not in {TASKS[k].env_id for k in task_keys}:
-            raise ValueError(f"rl_model was trained on {rl_env_id!r}, which none of the tasks {list(task_keys)} uses")
+    agents = rl_agents(rl_model, trusted=rl_trusted, env_ids={TASKS[k].env_id for k in task_keys})
     check_where(workers, scheduler)
-    jobs = job_list(task_keys, quick=quick, n_trials=n_trials, seed=seed, rl_model=rl_model, rl_trusted=rl_trusted,
-                    rl_env_id=rl_env_id)
+    jobs = job_list(task_keys, quick=quick, n_trials=n_trials, seed=seed, rl_agents=agents, rl_trusted=rl_trusted,
+                    studies=studies)
     (out / "policies").mkdir(parents=True, exist_ok=True)
     n_comp = 2 if quick else n_trials
 
@@ -316,7 +363,9 @@ def reproduce(
             "versions": {"wam_ofc_gym": __version__, "mujoco": mujoco.__version__, "numpy": np.__version__,
                          "gymnasium": gym.__version__, "python": platform.python_version()},
             "git": _git_commit(), "machine": {"platform": platform.platform(), "cpus": os.cpu_count()},
+            "studies": bool(studies),
         },
+        "rl_agents": agents,
         "tasks": {},
         "plans": {},
         "mpc": {},
@@ -347,14 +396,15 @@ def reproduce(
         results["mpc"].setdefault(job["key"], {})[job["target"]] = r["mpc"]
         if r["fig5"] is not None:
             keep["fig5"] = r["fig5"]
-    f4 = done["reproduce-fig4"]
-    results["fig4"] = {k: f4[k] for k in ("violation_without", "violation_with", "converged_without", "converged_with")}
-    results["fig4"]["target"] = list(FIG4_TARGET)
-    comp = done["reproduce-compliance"]
-    traces = comp["traces"]
-    results["compliance"] = {"obstacle": {"pos": list(COMPLIANCE_OBSTACLE.pos), "radius": COMPLIANCE_OBSTACLE.radius,
-                                          "stiffness_time": COMPLIANCE_OBSTACLE.stiffness_time},
-                             "n_trials": n_comp, "controllers": comp["controllers"]}
+    f4 = done.get("reproduce-fig4")
+    if f4 is not None:
+        results["fig4"] = {k: f4[k] for k in ("violation_without", "violation_with", "converged_without", "converged_with")}
+        results["fig4"]["target"] = list(FIG4_TARGET)
+    comp = done.get("reproduce-compliance")
+    if comp is not None:
+        results["compliance"] = {"obstacle": {"pos": list(COMPLIANCE_OBSTACLE.pos), "radius": COMPLIANCE_OBSTACLE.radius,
+                                              "stiffness_time": COMPLIANCE_OBSTACLE.stiffness_time},
+                                 "n_trials": n_comp, "controllers": comp["controllers"]}
     for name in ("push", "ablation"):  # one job per study task
         parts = [done[job_key(j)] for j in jobs if j["kind"] == name]
         if parts:
@@ -386,7 +436,8 @@ def reproduce(
             f5 = keep["fig5"]
             P.fig5_trajectories(f5["t_plan"], f5["xs4"], f5["t"], f5["qs"], f5["K"], out / "fig5_trajectories.png",
                                 task="WamReach4-v0, center target, trial variation")
-        P.fig4_limits(f4["t"], f4["q_without"], f4["q_with"], f4["q_limits"], out / "fig4_limits.png")
+        if f4 is not None:
+            P.fig4_limits(f4["t"], f4["q_without"], f4["q_with"], f4["q_limits"], out / "fig4_limits.png")
         for key in results["tasks"]:
             if key == "wam4":
                 P.fig6_comparison(results["tasks"][key], LABELS, PAPER[key], out / "fig6_comparison.png",
@@ -399,9 +450,10 @@ def reproduce(
             P.fig_mpc_episode(mpc_rec, out / "fig_mpc_episode.png")
         if noise is not None:
             plot_noise_study(noise, out)
-        dt = 0.002
-        P.fig7_compliance(np.arange(1, len(traces["ilqg"][0]) + 1) * dt, traces, out / "fig7_compliance.png",
-                          final_error_mm={c: a["target_error_mm"]["mean"] for c, a in comp["controllers"].items()})
+        if comp is not None:
+            traces = comp["traces"]
+            P.fig7_compliance(np.arange(1, len(traces["ilqg"][0]) + 1) * 0.002, traces, out / "fig7_compliance.png",
+                              final_error_mm={c: a["target_error_mm"]["mean"] for c, a in comp["controllers"].items()})
 
     atomic_write_text(out / "results.json", json.dumps(results, indent=1, sort_keys=True, default=float))
     atomic_write_text(out / "results.md", render_markdown(results))

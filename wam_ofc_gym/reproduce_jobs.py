@@ -20,11 +20,11 @@ from .metrics import aggregate, contact_profile, torque_saturation
 from .rollout import run_trials
 
 
-def job_list(task_keys: tuple, *, quick: bool, n_trials: int, seed: int, rl_model=None, rl_trusted=False,
-             rl_env_id=None) -> list[dict]:
-    """The reproduction's jobs, in the serial order: one ``"task"`` job per (task, target), then ``"fig4"``,
-    ``"compliance"``, the MPC studies (``"push"`` and ``"ablation"`` one job per study task, ``"rate"``,
-    ``"mpc_episode"``) and one ``"noise"`` job per noise-study (task, target)."""
+def job_list(task_keys: tuple, *, quick: bool, n_trials: int, seed: int, rl_agents=(), rl_trusted=False,
+             studies: bool = True) -> list[dict]:
+    """The reproduction's jobs, in the serial order: one ``"task"`` job per (task, target), then (with
+    ``studies``) ``"fig4"``, ``"compliance"``, the MPC studies (``"push"`` and ``"ablation"`` one job per study
+    task, ``"rate"``, ``"mpc_episode"``) and one ``"noise"`` job per noise-study (task, target)."""
     from .noise_study import NOISE_TASKS, NoiseTask, study_jobs
     from .reproduce import TASKS
 
@@ -32,9 +32,11 @@ def job_list(task_keys: tuple, *, quick: bool, n_trials: int, seed: int, rl_mode
     jobs = []
     for k in task_keys:
         for t in (TASKS[k].targets[:1] if quick else TASKS[k].targets):
-            rl = str(rl_model) if rl_model is not None and rl_env_id == TASKS[k].env_id else None
-            jobs.append({"kind": "task", "key": k, "target": t, "n_trials": n_trials, "seed": seed, "rl_model": rl,
+            rl = [[a["name"], a["path"]] for a in rl_agents if a["env_id"] == TASKS[k].env_id]
+            jobs.append({"kind": "task", "key": k, "target": t, "n_trials": n_trials, "seed": seed, "rl": rl,
                          "rl_trusted": bool(rl_trusted)})
+    if not studies:
+        return jobs
     jobs.append({"kind": "fig4", "seed": seed})
     jobs.append({"kind": "compliance", "n_trials": n_comp, "seed": seed + 1})
     study_tasks = tuple(k for k in task_keys if k in ("wam4", "wam7"))
@@ -183,12 +185,12 @@ def _task(job: dict) -> dict:
                 plan = pol.plan
                 out["fig5"] = {"t_plan": np.arange(plan.N + 1) * plan.dt, "xs4": plan.xs[:, :4], "K": plan.K,
                                "t": res.trajectories[0].t, "qs": [tr.q for tr in res.trajectories]}
-        if job["rl_model"] is not None:
+        for name, path in job["rl"]:  # the RL agents trained on this env (reproduce.rl_agents)
             from .policies.sb3 import SB3Policy
 
-            res = run_trials(env, SB3Policy.load(job["rl_model"], env, trusted=job["rl_trusted"]), n_trials=n_trials,
+            res = run_trials(env, SB3Policy.load(path, env, trusted=job["rl_trusted"]), n_trials=n_trials,
                              seed=seed, options={"target": target})
-            out["row"]["rl"] = res.aggregate()
+            out["row"][name] = res.aggregate()
         return out
     finally:
         env.close()

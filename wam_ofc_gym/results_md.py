@@ -63,7 +63,7 @@ def render_markdown(results: dict) -> str:
                   "|---|---|---|---|---|---|---|---|"]
         for target, row in rows.items():
             paper = PAPER[key].get(target, {})
-            for ctrl in CONTROLLERS + (("rl",) if "rl" in row else ()):
+            for ctrl in CONTROLLERS + tuple(sorted(c for c in row if c.startswith("rl:"))):
                 a = row[ctrl]
                 pe = paper.get("target_error_mm") if ctrl == "ilqg" else None
                 pn = paper.get("energy_abs") if ctrl == "ilqg" else None

@@ -42,7 +42,8 @@ import numpy as np
 from ..fileio import atomic_open
 from ..ilqg import ILQGConfig, Solution, solve
 from ..ilqg.noise import check_sigma
-from ..problem import InitLibrary, ReachProblem, check_multires, make_problem, solve_multires, use_multires
+from ..problem import (InitLibrary, ReachProblem, check_multires, make_problem, solve_multires, stiction_twin,
+                       use_multires)
 from ..tasks import Target
 from .base import ObsLayout, PolicyBase
 from .plan_cache import PlanCache
@@ -52,6 +53,14 @@ FILE_FORMAT = 1
 
 #: Options of the internal model that :class:`ILQGPolicy` passes to :class:`~wam_ofc_gym.dynamics.MujocoDynamics`.
 DYNAMICS_OPTIONS = ("coulomb_steepness", "mass_scale", "friction", "fd_eps", "derivatives", "rollout_coulomb")
+
+
+def warm_solve(problem: ReachProblem, x: np.ndarray, xs: np.ndarray, us: np.ndarray, K: np.ndarray,
+               cfg: ILQGConfig) -> Solution:
+    """Solve ``problem`` from ``x`` (nx,) (rad, rad/s), warm-started from the law u = us + K (x − xs) rolled out
+    on the problem's rollout model (xs (N+1, nx), us (N, nu) N m, K (N, nu, nx), the problem's N steps)."""
+    _, us0 = problem.rollout_closed_loop(x, xs, us, K, np.zeros_like(us), 0.0)
+    return solve(problem, x, us0, cfg)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -151,6 +160,13 @@ class ILQGPolicy(PolicyBase):
             minimises the expected cost under that noise (:mod:`wam_ofc_gym.ilqg.noise`); sets
             ``config.control_noise``. ``None`` (default): the config's (0 unless set there: the paper's
             deterministic ILQG). ``plan.cost`` is then the expected cost.
+        refine: ``None`` (default: the paper's plan) or ``"stiction"``: after the paper's solve, solve again with
+            rollouts on the plant's true Coulomb friction (:func:`~wam_ofc_gym.problem.stiction_twin`; the
+            derivatives stay eq. 10's), warm-started from the paper's law u = ū + L (x − x̄) rolled out on that
+            model (:func:`warm_solve`, as :class:`~wam_ofc_gym.policies.mpc.MPCPolicy`'s first plan). On a
+            coarse decision grid (e.g. 20 ms, ``frame_skip=10``) the paper's plan leaves the arm moving at
+            the end (the stiction it does not model); the refined plan executes as planned. ``plan.stats``
+            then holds ``paper_plan_cost``, ``refine_iterations`` and ``refine_status``.
 
     Attributes:
         plan: the current episode's :class:`Plan` (after :meth:`reset`).
@@ -174,6 +190,7 @@ class ILQGPolicy(PolicyBase):
         library_tol: float = LIBRARY_TOL,
         verbose: bool = False,
         control_noise: float | None = None,
+        refine: str | None = None,
         **config_kwargs,
     ):
         u = env.unwrapped
@@ -223,6 +240,12 @@ class ILQGPolicy(PolicyBase):
         self.plan_from = plan_from
         self.feedback = bool(feedback)
         self.dynamics_options = dynamics
+        if refine not in (None, "stiction"):
+            raise ValueError(f"refine must be None or 'stiction', got {refine!r}")
+        if refine is not None and dynamics.get("rollout_coulomb", "arctan") != "arctan":
+            raise ValueError("refine='stiction' refines the paper's plan: dynamics must not set rollout_coulomb")
+        self.refine = refine
+        self._twin = None
         self.verbose = bool(verbose)
         self.frame_skip = int(u.frame_skip)
         self.horizon = int(u.horizon)
@@ -303,6 +326,14 @@ class ILQGPolicy(PolicyBase):
             stats = {}
             if self.init == "library":
                 self._library.add(target, x0, sol.us, self.plan_dt)
+        if self.refine == "stiction":
+            if self._twin is None:
+                self._twin = stiction_twin(problem.dynamics)
+            paper = sol
+            sol = warm_solve(ReachProblem(problem.dynamics, problem.cost_fn, self._twin), x0, paper.xs, paper.us,
+                             paper.K, self.config)
+            stats.update(paper_plan_cost=float(paper.cost), paper_iterations=int(paper.iterations),
+                         refine_iterations=int(sol.iterations), refine_status=sol.status.name)
         stats.update(
             iterations=int(sol.iterations), status=sol.status.name, converged=bool(sol.converged),
             solve_time=time.perf_counter() - t0, warm_start=us0 is not None, multires=bool(multires),
@@ -371,6 +402,7 @@ class ILQGPolicy(PolicyBase):
             "solver": dataclasses.asdict(self.config),
             "multires": self.multires,
             "coarse_dt": self.coarse_dt,
+            "refine": self.refine,
             "plan_cost": plan.cost,
             "stats": plan.stats,
             "versions": {"wam_ofc_gym": __version__, "mujoco": mujoco.__version__, "numpy": np.__version__},

@@ -40,12 +40,12 @@ import time
 
 import numpy as np
 
-from ..ilqg import ILQGConfig, Solution, solve
+from ..ilqg import ILQGConfig, Solution
 from ..problem import ReachProblem, stiction_twin
 from ..tasks import Target
 from .base import ObsLayout, PolicyBase
 from .plan_cache import PlanCache
-from .ilqg import ILQGPolicy, _task_key
+from .ilqg import ILQGPolicy, _task_key, warm_solve
 
 
 @dataclasses.dataclass(frozen=True)
@@ -220,10 +220,8 @@ class MPCPolicy(PolicyBase):
     @staticmethod
     def _warm_solve(problem: ReachProblem, x: np.ndarray, xs: np.ndarray, us: np.ndarray, K: np.ndarray,
                     cfg: ILQGConfig) -> Solution:
-        """Solve ``problem`` from ``x`` (nx,), warm-started from the law u = us + K (x − xs) rolled out on
-        the problem's rollout model (xs (N+1, nx), us (N, nu), K (N, nu, nx), the problem's N steps)."""
-        _, us0 = problem.rollout_closed_loop(x, xs, us, K, np.zeros_like(us), 0.0)
-        return solve(problem, x, us0, cfg)
+        """:func:`~wam_ofc_gym.policies.ilqg.warm_solve`."""
+        return warm_solve(problem, x, xs, us, K, cfg)
 
     # ------------------------------------------------------------------ replanning
     def replan(self, j: int, x: np.ndarray, max_iter: int | None = None) -> Replan:

@@ -1,0 +1,137 @@
+"""RL agents beside the other controllers: train/ship.py, reproduce with several agents, the shipped agents."""
+
+import json
+import os
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+pytest.importorskip("stable_baselines3")
+pytest.importorskip("torch")
+
+from stable_baselines3 import SAC  # noqa: E402
+
+from train.common import TrainArgs, train  # noqa: E402
+from wam_ofc_gym.policies.sb3 import SB3Policy  # noqa: E402
+
+ROOT = Path(__file__).resolve().parent.parent
+AGENTS = ROOT / "agents"
+RL_RESULTS = ROOT / "reference" / "rl" / "results.json"
+
+
+@pytest.fixture(scope="module")
+def run(tmp_path_factory):
+    """A tiny SAC run (400 decisions), selected on 2 validation targets: a run directory train/ship.py takes."""
+    import torch
+
+    from train.select import main as select
+
+    torch.set_num_threads(1)
+    tmp = tmp_path_factory.mktemp("sac")
+    args = TrainArgs(run_dir=str(tmp), progress_bar=False, eval_freq=10**9, checkpoint_freq=0, total_timesteps=400,
+                     n_envs=2, frame_skip=10)
+    _, run, _ = train(args, "sac", SAC, {"policy_kwargs": {"net_arch": [32, 32]}, "batch_size": 32,
+                                         "learning_starts": 100, "buffer_size": 5000})
+    select([str(run), "--n-targets", "2"])
+    return run
+
+
+def test_ship_writes_the_agent_its_sidecar_and_record(run, tmp_path, monkeypatch):
+    import train.ship as ship
+
+    out = tmp_path / "agents"
+    rec = ship.main([str(run), "--name", "tiny_s1", "--out", str(out)])
+    assert (out / "tiny_s1.zip").read_bytes() == (run / "agent_selected.zip").read_bytes()
+    assert SB3Policy.load(out / "tiny_s1.zip").spec.env_id == "WamReach4-v0"
+    saved = json.loads((out / "tiny_s1.train.json").read_text())
+    assert saved == rec
+    assert rec["seed"] == 1 and rec["decisions"] == 400 and rec["selected"] == "agent.zip"
+    assert rec["command"].startswith("python -m train.") and rec["bytes"] == (out / "tiny_s1.zip").stat().st_size
+    with pytest.raises(SystemExit, match="exists"):
+        ship.main([str(run), "--name", "tiny_s1", "--out", str(out)])
+    with pytest.raises(SystemExit, match="--name"):
+        ship.main([str(run), "--name", "../evil", "--out", str(out)])
+    monkeypatch.setattr(ship, "MAX_AGENT_BYTES", 100)
+    with pytest.raises(SystemExit, match="bytes"):
+        ship.main([str(run), "--name", "big", "--out", str(out)])
+    assert not (out / "big.zip").exists()
+
+
+def test_reproduce_tables_only_with_a_directory_of_agents(run, tmp_path):
+    """Two agents (the same file under two names) each get their own rows, with identical numbers; the tables
+    run without the studies; bad agent arguments fail before any job."""
+    from wam_ofc_gym.report_rl import rl_table
+    from wam_ofc_gym.reproduce import reproduce, rl_agents
+
+    agents = tmp_path / "agents"
+    agents.mkdir()
+    for name in ("a", "b"):
+        shutil.copyfile(run / "agent_selected.zip", agents / f"{name}.zip")
+        shutil.copyfile(run / "agent_selected.json", agents / f"{name}.json")
+    res = reproduce(tmp_path / "out", quick=True, tasks=("wam4",), rl_model=agents, studies=False, plots=False,
+                    progress=False)
+    row = res["tasks"]["wam4"]["center"]
+    assert {"ilqg", "ilqg_mpc", "rl:a", "rl:b"} <= set(row)
+    assert row["rl:a"] == row["rl:b"]
+    assert [a["name"] for a in res["rl_agents"]] == ["rl:a", "rl:b"] and not res["meta"]["studies"]
+    assert "fig4" not in res and "compliance" not in res and "noise_study" not in res
+    assert "| center | rl:a |" in (tmp_path / "out" / "results.md").read_text()
+    table = rl_table(res)
+    assert "`a`" in table and "`b`" in table and "× ILQG" in table
+
+    (tmp_path / "empty").mkdir()
+    with pytest.raises(ValueError, match="holds no agent"):
+        rl_agents(tmp_path / "empty")
+    other = tmp_path / "other"
+    other.mkdir()
+    shutil.copyfile(agents / "a.zip", other / "a.zip")
+    shutil.copyfile(agents / "a.json", other / "a.json")
+    with pytest.raises(ValueError, match="both be the controller"):
+        rl_agents([agents, other])
+    with pytest.raises(ValueError, match="none of the tasks"):
+        reproduce(tmp_path / "out7", tasks=("wam7",), rl_model=agents / "a.zip", studies=False)
+    assert not (tmp_path / "out7").exists()
+
+
+def _shipped():
+    return sorted(AGENTS.glob("*.zip"))
+
+
+def test_agents_are_shipped_small_with_records():
+    """Every shipped agent is < 2 MB, has its sidecar and training record, and the record's checksum matches."""
+    import hashlib
+
+    files = _shipped()
+    assert files, f"no agents in {AGENTS}"
+    for f in files:
+        assert f.stat().st_size < 2 * 1024 * 1024, f
+        rec = json.loads(f.with_suffix(".train.json").read_text())
+        assert rec["sha256"] == hashlib.sha256(f.read_bytes()).hexdigest()
+        assert SB3Policy.load(f).spec.env_id == rec["env_id"]
+
+
+@pytest.mark.parametrize("agent", _shipped(), ids=lambda p: p.stem)
+def test_shipped_agent_reproduces_its_table_row(agent):
+    """Each shipped agent, on the center target with the table's trials and seed, gives the committed
+    reference/rl/results.json numbers (the README's RL table is generated from that file)."""
+    import gymnasium as gym
+
+    from wam_ofc_gym.reproduce import TASKS, rl_controller_name
+    from wam_ofc_gym.rollout import run_trials
+
+    ref = json.loads(RL_RESULTS.read_text())
+    name = rl_controller_name(agent)
+    key = next(k for k, rows in ref["tasks"].items() if name in rows["center"])
+    env = gym.make(TASKS[key].env_id)
+    res = run_trials(env, SB3Policy.load(agent, env), n_trials=ref["meta"]["n_trials"], seed=ref["meta"]["seed"],
+                     options={"target": "center"})
+    got, want = res.aggregate(), ref["tasks"][key]["center"][name]
+    for metric in ("total_cost", "target_error_mm", "energy_abs", "final_speed"):
+        np.testing.assert_allclose(got[metric]["mean"], want[metric]["mean"], rtol=1e-6, err_msg=metric)
+    env.close()
+
+
+if os.environ.get("CI") and not _shipped():  # pragma: no cover - the agents are part of the repository
+    raise RuntimeError("CI: agents/ holds no shipped agent")

@@ -1,0 +1,90 @@
+"""Copy a run's selected agent into the repository's ``agents/`` with its sidecar and a training record.
+
+    python -m train.ship runs/WamReach4-v0__guided__1 --name guided_wam4_s1 [--out agents]
+
+Writes ``<out>/<name>.zip`` (the run's ``agent_selected.zip``, byte for byte), ``<out>/<name>.json`` (its
+:class:`~wam_ofc_gym.wrappers.RLEnvSpec` sidecar) and ``<out>/<name>.train.json``: how it was trained (the
+command as typed, seed, decisions, wall times, decisions/s, the 1-minute load, the selected candidate and
+its validation cost, the library versions). ``wam-ofc readme`` builds the README's agents table from these
+records; ``wam-ofc reproduce --rl agents --tables-only`` evaluates the agents beside the other controllers.
+Refuses an agent of 2 MB or more (the repository ships small files) and an existing name unless ``--force``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import hashlib
+import json
+import platform
+import re
+from pathlib import Path
+
+#: Largest agent file shipped in the repository, bytes.
+MAX_AGENT_BYTES = 2 * 1024 * 1024
+
+
+def training_record(run: Path, name: str, zip_bytes: bytes) -> dict:
+    """The ``<name>.train.json`` record of ``run`` (its ``args.json``, ``summary.json``, ``selection.json``)."""
+    import stable_baselines3
+    import torch
+
+    args = json.loads((run / "args.json").read_text())
+    summary = json.loads((run / "summary.json").read_text())
+    sel = json.loads((run / "selection.json").read_text())
+    chosen = next(c for c in sel["candidates"] if c["file"] == sel["selected"])
+    steps = re.findall(r"_(\d+)_steps", sel["selected"])
+    pre = summary.get("pretrain", {})
+    decisions = int(steps[0]) if steps else (0 if sel["selected"] == "agent_bc.zip" else summary["decisions"])
+    return {
+        "name": name, "env_id": summary["env_id"], "algo": summary["algo"], "command": args.get("command"),
+        "seed": args["args"]["seed"], "run": run.name,
+        "selected": sel["selected"], "selected_decisions": decisions,
+        "validation": {"targets": sel["validation_targets"], "seed": sel["seed"],
+                       "mean_cost": chosen["validation_mean_cost"], "max_cost": chosen.get("validation_max_cost")},
+        "decisions": summary["decisions"], "ppo_wall_time_s": summary["wall_time_s"],
+        "decisions_per_s": summary["decisions_per_s"], "pretrain_wall_time_s": pre.get("wall_time_s"),
+        "plan_time_s": pre.get("plan_time_s"), "n_envs": summary["n_envs"], "torch_threads": summary["torch_threads"],
+        "loadavg_1min": summary.get("loadavg_1min"), "sha256": hashlib.sha256(zip_bytes).hexdigest(),
+        "bytes": len(zip_bytes),
+        "versions": {"torch": torch.__version__, "stable_baselines3": stable_baselines3.__version__,
+                     "python": platform.python_version()},
+    }
+
+
+def main(argv=None) -> dict:
+    """Command line: ship the run's selected agent; returns the training record."""
+    from wam_ofc_gym.fileio import atomic_open
+    from wam_ofc_gym.wrappers import RLEnvSpec
+
+    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    p.add_argument("run", help="run directory of train/*.py, after python -m train.select RUN")
+    p.add_argument("--name", required=True, help="the agent's name: letters, digits, _ and - (the file stem)")
+    p.add_argument("--out", default="agents", help="directory of the shipped agents (default: agents)")
+    p.add_argument("--force", action="store_true", help="replace an agent of the same name")
+    a = p.parse_args(argv)
+    run, out = Path(a.run), Path(a.out)
+    if not re.fullmatch(r"[A-Za-z0-9_-]+", a.name):
+        raise SystemExit(f"--name {a.name!r}: use letters, digits, _ and - only")
+    src = run / "agent_selected.zip"
+    for need in (src, run / "selection.json", run / "summary.json", run / "args.json"):
+        if not need.is_file():
+            raise SystemExit(f"{need} is missing: train the run, then python -m train.select {run}")
+    data = src.read_bytes()
+    if len(data) >= MAX_AGENT_BYTES:
+        raise SystemExit(f"{src} is {len(data)} bytes; agents shipped in the repository must be < {MAX_AGENT_BYTES}")
+    dst = out / f"{a.name}.zip"
+    if dst.exists() and not a.force:
+        raise SystemExit(f"{dst} exists; --force replaces it")
+    record = training_record(run, a.name, data)
+    out.mkdir(parents=True, exist_ok=True)
+    with atomic_open(dst, "wb") as f:
+        f.write(data)
+    RLEnvSpec.load(src).save(dst)
+    with atomic_open(out / f"{a.name}.train.json", "w") as f:
+        f.write(json.dumps(record, indent=1) + "\n")
+    print(json.dumps(record))
+    return record
+
+
+if __name__ == "__main__":
+    main()
