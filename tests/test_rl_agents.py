@@ -135,3 +135,31 @@ def test_shipped_agent_reproduces_its_table_row(agent):
 
 if os.environ.get("CI") and not _shipped():  # pragma: no cover - the agents are part of the repository
     raise RuntimeError("CI: agents/ holds no shipped agent")
+
+
+def test_guided_training_is_bitwise_deterministic(tmp_path):
+    """The whole guided pipeline (teacher plans, DAgger, critic fit, PPO) run twice with one seed gives the same
+    weights bit for bit (torch on the CPU with one thread; the README states what this covers)."""
+    import zipfile
+
+    import torch
+
+    from train.guided import Args, main
+
+    def weights(path):
+        with zipfile.ZipFile(path) as z, z.open("policy.pth") as f:
+            return torch.load(f, weights_only=True)
+
+    runs = []
+    for name in ("a", "b"):
+        args = Args(n_targets=1, dagger_rounds=2, episodes_per_target=1, bc_epochs=5, critic_episodes=1,
+                    total_timesteps=64, n_envs=2, run_dir=str(tmp_path), progress_bar=False, eval_freq=10**9,
+                    checkpoint_freq=0, exp_name=name, workers=0)
+        _, run, summary = main(args=args)
+        assert summary["decisions"] > 0
+        runs.append(run)
+    for file in ("agent_bc.zip", "agent.zip"):
+        wa, wb = weights(runs[0] / file), weights(runs[1] / file)
+        assert wa.keys() == wb.keys()
+        for k in wa:
+            assert torch.equal(wa[k], wb[k]), (file, k)

@@ -220,13 +220,11 @@ def tensorboard_dir(run: Path) -> str | None:
     return str(run / "tb")
 
 
-def train(args: TrainArgs, algo: str, algo_cls, algo_kwargs_override: dict | None = None, pretrain=None,
-          more_callbacks=None):
+def train(args: TrainArgs, algo: str, algo_cls, algo_kwargs_override: dict | None = None, pretrain=None):
     """Run one training: build envs from hyperparams.yml + ``args``, learn, save ``<run>/agent.zip``.
 
     ``pretrain(model, spec, run) -> dict``, if given, runs after the model is built and before ``learn``
     (``train/guided.py``: imitation of ILQG); its dict is stored under ``"pretrain"`` in ``summary.json``.
-    ``more_callbacks() -> list``, if given, is called after ``pretrain``: SB3 callbacks added to ``learn``'s.
 
     Writes into the run directory: ``agent.zip`` (final model), ``best_model.zip`` (best evaluation),
     ``checkpoints/``, one JSON sidecar ``rl_spec.json`` (env id, frame_skip, wrappers, obs/action sizes:
@@ -270,8 +268,7 @@ def train(args: TrainArgs, algo: str, algo_cls, algo_kwargs_override: dict | Non
         pre = {**pretrain(model, spec, run), "wall_time_s": round(time.time() - t_pre, 1)}
     t0 = time.time()
     if env_cfg["total_timesteps"] > 0:
-        cbs = callbacks(args, spec, run, n_envs) + (more_callbacks() if more_callbacks is not None else [])
-        model.learn(env_cfg["total_timesteps"], callback=cbs, progress_bar=args.progress_bar)
+        model.learn(env_cfg["total_timesteps"], callback=callbacks(args, spec, run, n_envs), progress_bar=args.progress_bar)
     wall = max(time.time() - t0, 1e-9)
     model.save(run / "agent.zip")
     summary = {

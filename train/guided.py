@@ -10,9 +10,12 @@ Koltun, ICML 2013):
 1. **Teacher.** ``--n-targets`` targets drawn from the goal-conditioned training box
    (:data:`~wam_ofc_gym.tasks.RANDOM_TARGET_BOX`, never the paper's targets on purpose), one
    :class:`~wam_ofc_gym.policies.ilqg.ILQGPolicy` plan each, solved on the agent's own decision grid
-   (``frame_skip``), so its u = ū_k + L_k (x − x̄_k) is a torque the agent can express. Each plan is an
-   independent job (:func:`wam_ofc_gym.library.plan_targets`), run serially or on Dask (``--workers`` /
-   ``--scheduler``) with the same plans.
+   (``frame_skip``), so its u = ū_k + L_k (x − x̄_k) is a torque the agent can express, and refined on
+   rollouts with the plant's stiction (``ILQGPolicy(refine="stiction")``: on that coarse grid the paper's own
+   plan leaves the arm moving at the end; a plan still costing more than ``REPLAN_RATIO`` times the median
+   is solved again directly on that model, and the cheaper kept). Each plan is an independent job
+   (:func:`wam_ofc_gym.library.plan_targets`), run serially or on Dask (``--workers`` / ``--scheduler``) with
+   the same plans.
 2. **DAgger** (Ross et al., 2011). Round 0 rolls out the teacher; round r >= 1 rolls out the mixture that
    applies the teacher's action with probability ``dagger_beta``^r and the current student's otherwise, and
    the teacher labels every visited state. The episodes carry the trial perturbations of
@@ -85,12 +88,11 @@ class Args(TrainArgs):
     """PPO clip range for fine-tuning"""
     finetune_target_kl: float = 0.01
     """PPO's target_kl for fine-tuning: stop an update's epochs once the KL divergence passes 1.5x this (0: off)"""
-    freeze_log_std: bool = False
-    """keep PPO's log std at --finetune-log-std during fine-tuning (not learned)"""
-    anchor_steps: int = 0
-    """after each PPO update, this many Adam minibatch steps of the imitation loss on the DAgger data (0: off)"""
-    anchor_lr: float = 1e-4
-    """Adam learning rate of those imitation steps"""
+
+
+#: With ``refine``, a teacher plan costing more than this times the median plan is solved again directly on the
+#: stiction model (:class:`Teacher`); the cheaper of the two is kept.
+REPLAN_RATIO = 2.0
 
 
 def action_label(u: np.ndarray, g: np.ndarray, low: np.ndarray, high: np.ndarray) -> np.ndarray:
@@ -115,9 +117,8 @@ class Teacher:
             (each plan is one :func:`~wam_ofc_gym.library.plan_job`; the plans are the same everywhere).
         refine: refine each plan on rollouts with the plant's true Coulomb friction
             (:class:`~wam_ofc_gym.policies.ilqg.ILQGPolicy` ``refine="stiction"``; default). At 20 ms decisions
-            the paper's plans leave the 4-DoF arm moving at the end (final speed ~0.2 rad/s, executed cost about
-            2x the plan's); the refined plans execute as planned (86.6 / 102.1 / 101.9 on center / left / right,
-            below ILQG's 97.5 / 114.8 / 115.1 at 500 Hz).
+            the paper's plans leave the arm moving at the end, so they execute at about twice their planned cost;
+            the refined plans execute as planned (``tests/test_ilqg_wam.py`` checks both).
 
     Attributes:
         targets: (n_targets, 3) target positions, m. plans: their
@@ -149,8 +150,20 @@ class Teacher:
         self.policy = ILQGPolicy(self.env, cache_size=len(self.targets) + 1, **options)
         # every target planned once from the nominal start q0, each an independent job (the same plans serially
         # and on any Dask cluster)
-        plans = plan_targets(spec.env_id, self.targets.tolist(), make={"frame_skip": spec.frame_skip},
-                             policy=options, workers=workers, scheduler=scheduler)
+        make = {"frame_skip": spec.frame_skip}
+        plans = plan_targets(spec.env_id, self.targets.tolist(), make=make, policy=options, workers=workers,
+                             scheduler=scheduler)
+        self.replanned: list[dict] = []
+        if refine:  # a refinement can stall from a poor start: re-plan the costliest directly on the stiction model
+            median = float(np.median([p.cost for p in plans]))
+            redo = [i for i, p in enumerate(plans) if p.cost > REPLAN_RATIO * median]
+            direct = {k: v for k, v in options.items() if k != "refine"} | {"dynamics": {"rollout_coulomb": "stiction"}}
+            alt = plan_targets(spec.env_id, [self.targets[i].tolist() for i in redo], make=make, policy=direct,
+                               workers=workers, scheduler=scheduler) if redo else []
+            for i, p in zip(redo, alt):
+                self.replanned.append({"target": i, "refined_cost": round(plans[i].cost, 2), "direct_cost": round(p.cost, 2)})
+                if p.cost < plans[i].cost:
+                    plans[i] = p
         for plan in plans:
             install_plan(self.policy, plan)
         self.plans = plans
@@ -235,7 +248,6 @@ def make_pretrain(args: Args):
     """The ``pretrain`` hook of :func:`train.common.train`: teacher, DAgger, critic fit; returns its stats."""
 
     where = teacher_where(args.workers, args.scheduler)  # checked before any training
-    data: dict = {}  # the aggregated DAgger data, for the imitation anchor of the fine-tuning
 
     def pretrain(model, spec, run: Path) -> dict:
         import torch
@@ -245,6 +257,10 @@ def make_pretrain(args: Args):
         teacher = Teacher(spec, args.n_targets, rng, **where, refine=args.teacher_refine)
         targets = teacher.targets
         t_plan = time.time() - t0
+        costs = np.array(teacher.plan_costs)
+        print(json.dumps({"teacher": {"plan_time_s": round(t_plan, 1), "plan_cost_median": round(float(np.median(costs)), 2),
+                                      "plan_cost_max": round(float(costs.max()), 2), "replanned": teacher.replanned}}),
+              flush=True)
         policy = model.policy
 
         def student(obs):
@@ -273,8 +289,6 @@ def make_pretrain(args: Args):
 
         with torch.no_grad():
             policy.log_std.fill_(args.finetune_log_std)
-        policy.log_std.requires_grad_(not args.freeze_log_std)
-        data["obs"], data["labels"] = O, A
         model.save(run / "agent_bc.zip")
         spec.save(run / "agent_bc.zip")
 
@@ -300,60 +314,11 @@ def make_pretrain(args: Args):
                 return ((policy.predict_values(Oc[idx]).squeeze(-1) - Rc[idx]) ** 2).mean()
 
             critic = _fit(vparams, v_loss, len(Oc), 50, args.bc_batch, 1e-3, args.seed)
-        return {"targets": targets.round(6).tolist(), "plan_time_s": round(t_plan, 1),
+        return {"targets": targets.round(6).tolist(), "plan_time_s": round(t_plan, 1), "replanned": teacher.replanned,
                 "plan_cost_mean": round(float(np.mean(teacher.plan_costs)), 2), "dagger": rounds,
                 "critic_mse": critic}
 
-    def anchor() -> list:
-        if args.anchor_steps <= 0:
-            return []
-        return [imitation_anchor_class()(data["obs"], data["labels"], args.anchor_steps, args.anchor_lr, args.bc_batch, args.seed)]
-
-    return pretrain, anchor
-
-
-def imitation_anchor_class():
-    """The SB3 callback class ``ImitationAnchor`` (built on first use: SB3 is the [rl] extra)."""
-    from stable_baselines3.common.callbacks import BaseCallback
-
-    class ImitationAnchor(BaseCallback):
-        """Keeps the fine-tuned policy near the teacher: after each PPO update (at the start of the next rollout),
-        ``steps`` Adam minibatch steps of the imitation loss (mean squared error of the policy's mean action to the
-        teacher's labels, agent units) on the aggregated DAgger data, as in demonstration-augmented policy
-        gradients (Rajeswaran et al., RSS 2018). ``obs``: (M, n_obs), ``labels``: (M, nu) tensors."""
-
-        def __init__(self, obs, labels, steps: int, lr: float, batch: int, seed: int):
-            super().__init__()
-            self.obs, self.labels, self.steps, self.lr, self.batch, self.seed = obs, labels, steps, lr, batch, seed
-            self.rollouts = 0
-
-        def _init_callback(self) -> None:
-            import torch
-
-            p = self.model.policy
-            self.params = list(p.mlp_extractor.policy_net.parameters()) + list(p.action_net.parameters())
-            self.opt = torch.optim.Adam(self.params, lr=self.lr)
-            self.gen = torch.Generator().manual_seed(self.seed)
-
-        def _on_rollout_start(self) -> None:
-            import torch
-
-            self.rollouts += 1
-            if self.rollouts == 1:  # no PPO update yet
-                return
-            p = self.model.policy
-            for _ in range(self.steps):
-                idx = torch.randint(len(self.obs), (self.batch,), generator=self.gen)
-                loss = ((p.get_distribution(self.obs[idx]).distribution.mean - self.labels[idx]) ** 2).mean()
-                self.opt.zero_grad()
-                loss.backward()
-                self.opt.step()
-            self.logger.record("train/imitation_anchor_mse", float(loss.item()))
-
-        def _on_step(self) -> bool:
-            return True
-
-    return ImitationAnchor
+    return pretrain
 
 
 def main(argv: list[str] | None = None, args: Args | None = None):
@@ -370,8 +335,7 @@ def main(argv: list[str] | None = None, args: Args | None = None):
     override = {"learning_rate": lr, "clip_range": args.finetune_clip}
     if args.finetune_target_kl > 0:
         override["target_kl"] = args.finetune_target_kl
-    pretrain, anchor = make_pretrain(args)
-    return train(args, "ppo", PPO, override, pretrain=pretrain, more_callbacks=anchor)
+    return train(args, "ppo", PPO, override, pretrain=make_pretrain(args))
 
 
 if __name__ == "__main__":
