@@ -53,6 +53,14 @@ def test_ship_writes_the_agent_its_sidecar_and_record(run, tmp_path, monkeypatch
         ship.main([str(run), "--name", "tiny_s1", "--out", str(out)])
     with pytest.raises(SystemExit, match="--name"):
         ship.main([str(run), "--name", "../evil", "--out", str(out)])
+    # a run stopped before its end (no summary.json): recorded as stopped, with its last checkpoint's decisions
+    stopped = tmp_path / "stopped"
+    shutil.copytree(run, stopped)
+    (stopped / "summary.json").unlink()
+    for n in (100, 300):
+        shutil.copyfile(stopped / "agent.zip", stopped / "checkpoints" / f"agent_{n}_steps.zip")
+    rec = ship.main([str(stopped), "--name", "tiny_stopped", "--out", str(out)])
+    assert rec["stopped_early"] and rec["decisions"] == 300 and rec["planned_decisions"] == 400
     monkeypatch.setattr(ship, "MAX_AGENT_BYTES", 100)
     with pytest.raises(SystemExit, match="bytes"):
         ship.main([str(run), "--name", "big", "--out", str(out)])

@@ -266,6 +266,7 @@ def train(args: TrainArgs, algo: str, algo_cls, algo_kwargs_override: dict | Non
     if pretrain is not None:
         t_pre = time.time()
         pre = {**pretrain(model, spec, run), "wall_time_s": round(time.time() - t_pre, 1)}
+        (run / "pretrain.json").write_text(json.dumps(pre, indent=1) + "\n")  # also for a run stopped later
     t0 = time.time()
     if env_cfg["total_timesteps"] > 0:
         model.learn(env_cfg["total_timesteps"], callback=callbacks(args, spec, run, n_envs), progress_bar=args.progress_bar)

@@ -5,7 +5,9 @@
 Writes ``<out>/<name>.zip`` (the run's ``agent_selected.zip``, byte for byte), ``<out>/<name>.json`` (its
 :class:`~wam_ofc_gym.wrappers.RLEnvSpec` sidecar) and ``<out>/<name>.train.json``: how it was trained (the
 command as typed, seed, decisions, wall times, decisions/s, the 1-minute load, the selected candidate and
-its validation cost, the library versions). ``wam-ofc readme`` builds the README's agents table from these
+its validation cost, the library versions; a run stopped before its planned decisions, without
+``summary.json``, is recorded as such with the decisions of its last checkpoint: :func:`stopped_summary`).
+``wam-ofc readme`` builds the README's agents table from these
 records; ``wam-ofc reproduce --rl agents --tables-only`` evaluates the agents beside the other controllers.
 Refuses an agent of 2 MB or more (the repository ships small files) and an existing name unless ``--force``.
 """
@@ -23,14 +25,38 @@ from pathlib import Path
 MAX_AGENT_BYTES = 2 * 1024 * 1024
 
 
+def stopped_summary(run: Path, args: dict) -> dict:
+    """What ``summary.json`` would hold for a run stopped before its end (killed, so it never wrote one): its
+    decisions are the last checkpoint's, its PPO wall time runs from ``agent_bc.zip`` (the end of the
+    imitation) to that checkpoint's file time. The checkpoints before the stop are the ones the full run
+    would have written (training is deterministic, and the learning-rate schedule depends only on the
+    planned total)."""
+    ckpts = sorted((run / "checkpoints").glob("agent_*_steps.zip"), key=lambda p: int(re.findall(r"_(\d+)_steps", p.name)[0]))
+    if not ckpts:
+        raise SystemExit(f"{run} has neither summary.json nor checkpoints")
+    last = ckpts[-1]
+    decisions = int(re.findall(r"_(\d+)_steps", last.name)[0])
+    start = (run / "agent_bc.zip") if (run / "agent_bc.zip").is_file() else (run / "args.json")
+    wall = last.stat().st_mtime - start.stat().st_mtime
+    a = args["args"]
+    pre_file = run / "pretrain.json"
+    pre = json.loads(pre_file.read_text()) if pre_file.is_file() else \
+        {"wall_time_s": round(start.stat().st_mtime - (run / "args.json").stat().st_mtime, 1)}  # to agent_bc.zip
+    return {"env_id": a["env_id"], "algo": "ppo", "decisions": decisions, "pretrain": pre,
+            "wall_time_s": round(wall, 1), "decisions_per_s": round(decisions / max(wall, 1e-9), 1),
+            "n_envs": int(args["env"]["n_envs"]), "torch_threads": a["torch_threads"], "loadavg_1min": None,
+            "stopped_early": True}
+
+
 def training_record(run: Path, name: str, zip_bytes: bytes) -> dict:
     """The ``<name>.train.json`` record of ``run`` (its ``args.json``, ``summary.json``, ``selection.json``)."""
     import stable_baselines3
     import torch
 
     args = json.loads((run / "args.json").read_text())
-    summary = json.loads((run / "summary.json").read_text())
     sel = json.loads((run / "selection.json").read_text())
+    summary = stopped_summary(run, args) if not (run / "summary.json").is_file() else \
+        json.loads((run / "summary.json").read_text())
     chosen = next(c for c in sel["candidates"] if c["file"] == sel["selected"])
     steps = re.findall(r"_(\d+)_steps", sel["selected"])
     pre = summary.get("pretrain", {})
@@ -44,7 +70,8 @@ def training_record(run: Path, name: str, zip_bytes: bytes) -> dict:
         "decisions": summary["decisions"], "ppo_wall_time_s": summary["wall_time_s"],
         "decisions_per_s": summary["decisions_per_s"], "pretrain_wall_time_s": pre.get("wall_time_s"),
         "plan_time_s": pre.get("plan_time_s"), "n_envs": summary["n_envs"], "torch_threads": summary["torch_threads"],
-        "loadavg_1min": summary.get("loadavg_1min"), "sha256": hashlib.sha256(zip_bytes).hexdigest(),
+        "loadavg_1min": summary.get("loadavg_1min"), "stopped_early": summary.get("stopped_early", False),
+        "planned_decisions": int(args["env"]["total_timesteps"]), "sha256": hashlib.sha256(zip_bytes).hexdigest(),
         "bytes": len(zip_bytes),
         "versions": {"torch": torch.__version__, "stable_baselines3": stable_baselines3.__version__,
                      "python": platform.python_version()},
@@ -66,7 +93,7 @@ def main(argv=None) -> dict:
     if not re.fullmatch(r"[A-Za-z0-9_-]+", a.name):
         raise SystemExit(f"--name {a.name!r}: use letters, digits, _ and - only")
     src = run / "agent_selected.zip"
-    for need in (src, run / "selection.json", run / "summary.json", run / "args.json"):
+    for need in (src, run / "selection.json", run / "args.json"):
         if not need.is_file():
             raise SystemExit(f"{need} is missing: train the run, then python -m train.select {run}")
     data = src.read_bytes()
