@@ -21,8 +21,16 @@ import platform
 import re
 from pathlib import Path
 
+import numpy as np
+
 #: Largest agent file shipped in the repository, bytes.
 MAX_AGENT_BYTES = 2 * 1024 * 1024
+
+
+def _decisions(file: str, final: int) -> int:
+    """PPO decisions of a candidate file of train/select.py (``agent_bc.zip``: 0; ``agent.zip``: ``final``)."""
+    steps = re.findall(r"_(\d+)_steps", file)
+    return int(steps[0]) if steps else (0 if file == "agent_bc.zip" else final)
 
 
 def stopped_summary(run: Path, args: dict) -> dict:
@@ -58,15 +66,22 @@ def training_record(run: Path, name: str, zip_bytes: bytes) -> dict:
     summary = stopped_summary(run, args) if not (run / "summary.json").is_file() else \
         json.loads((run / "summary.json").read_text())
     chosen = next(c for c in sel["candidates"] if c["file"] == sel["selected"])
-    steps = re.findall(r"_(\d+)_steps", sel["selected"])
     pre = summary.get("pretrain", {})
-    decisions = int(steps[0]) if steps else (0 if sel["selected"] == "agent_bc.zip" else summary["decisions"])
+    decisions = _decisions(sel["selected"], summary["decisions"])
+    curve = [[_decisions(c["file"], summary["decisions"]), c["validation_mean_cost"]] for c in sel["candidates"]]
+    evals = run / "evaluations.npz"
+    paper_curve = []
+    if evals.is_file():  # EvalCallback's noise-free episodes on the paper's targets, for information
+        with np.load(evals) as z:
+            paper_curve = [[int(t), round(float(-r.mean()), 2)] for t, r in zip(z["timesteps"], z["results"])]
     return {
         "name": name, "env_id": summary["env_id"], "algo": summary["algo"], "command": args.get("command"),
         "seed": args["args"]["seed"], "run": run.name,
         "selected": sel["selected"], "selected_decisions": decisions,
         "validation": {"targets": sel["validation_targets"], "seed": sel["seed"],
-                       "mean_cost": chosen["validation_mean_cost"], "max_cost": chosen.get("validation_max_cost")},
+                       "mean_cost": chosen["validation_mean_cost"], "max_cost": chosen.get("validation_max_cost"),
+                       "curve": curve},
+        "paper_targets_curve": paper_curve,
         "decisions": summary["decisions"], "ppo_wall_time_s": summary["wall_time_s"],
         "decisions_per_s": summary["decisions_per_s"], "pretrain_wall_time_s": pre.get("wall_time_s"),
         "plan_time_s": pre.get("plan_time_s"), "n_envs": summary["n_envs"], "torch_threads": summary["torch_threads"],
