@@ -68,7 +68,8 @@ def agents_table(records: list[dict]) -> str:
            "|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in records:
         pre = r.get("pretrain_wall_time_s")
-        pre_s = "-" if pre is None else f"{pre / 60:.1f} min ({(r.get('plan_time_s') or 0) / 60:.1f} min)"
+        plan = r.get("plan_time_s")
+        pre_s = "-" if pre is None else f"{pre / 60:.1f} min" + ("" if plan is None else f" ({plan / 60:.1f} min)")
         curve = r["validation"]["curve"]
         trained = f"{r['decisions'] / 1e3:.0f}k" + (f" (stopped; planned {r['planned_decisions'] / 1e3:.0f}k)"
                                                     if r.get("stopped_early") else "")
