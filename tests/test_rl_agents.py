@@ -78,8 +78,8 @@ def test_reproduce_tables_only_with_a_directory_of_agents(run, tmp_path):
     for name in ("a", "b"):
         shutil.copyfile(run / "agent_selected.zip", agents / f"{name}.zip")
         shutil.copyfile(run / "agent_selected.json", agents / f"{name}.json")
-    res = reproduce(tmp_path / "out", quick=True, tasks=("wam4",), rl_model=agents, studies=False, plots=False,
-                    progress=False)
+    res = reproduce(tmp_path / "out", quick=True, n_trials=1, tasks=("wam4",), rl_model=agents, studies=False,
+                    plots=False, progress=False)
     row = res["tasks"]["wam4"]["center"]
     assert {"ilqg", "ilqg_mpc", "rl:a", "rl:b"} <= set(row)
     assert row["rl:a"] == row["rl:b"]
