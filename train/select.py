@@ -30,9 +30,20 @@ def validation_targets(n: int, seed: int) -> list[np.ndarray]:
     return list(random_positions(n, np.random.default_rng(seed)))
 
 
+def checkpoint_decisions(name: str) -> int | None:
+    """The decisions of a checkpoint file name (``agent_300000_steps.zip`` -> 300000); ``None`` for another file."""
+    found = re.findall(r"_(\d+)_steps", name)
+    return int(found[0]) if found else None
+
+
+def checkpoints(run: Path) -> list[Path]:
+    """The run's ``checkpoints/agent_<n>_steps.zip`` files by step."""
+    return sorted((run / "checkpoints").glob("agent_*_steps.zip"), key=lambda p: checkpoint_decisions(p.name))
+
+
 def candidates(run: Path) -> list[Path]:
     """The run's model files in training order: imitation-only, checkpoints by step, final."""
-    ckpts = sorted((run / "checkpoints").glob("agent_*_steps.zip"), key=lambda p: int(re.findall(r"_(\d+)_steps", p.name)[0]))
+    ckpts = checkpoints(run)
     files = [run / "agent_bc.zip"] + ckpts + [run / "agent.zip"]
     return [f for f in files if f.exists()]
 

@@ -23,14 +23,16 @@ from pathlib import Path
 
 import numpy as np
 
+from train.select import checkpoint_decisions, checkpoints
+
 #: Largest agent file shipped in the repository, bytes.
 MAX_AGENT_BYTES = 2 * 1024 * 1024
 
 
 def _decisions(file: str, final: int) -> int:
     """PPO decisions of a candidate file of train/select.py (``agent_bc.zip``: 0; ``agent.zip``: ``final``)."""
-    steps = re.findall(r"_(\d+)_steps", file)
-    return int(steps[0]) if steps else (0 if file == "agent_bc.zip" else final)
+    steps = checkpoint_decisions(file)
+    return steps if steps is not None else (0 if file == "agent_bc.zip" else final)
 
 
 def stopped_summary(run: Path, args: dict) -> dict:
@@ -39,11 +41,11 @@ def stopped_summary(run: Path, args: dict) -> dict:
     imitation) to that checkpoint's file time. The checkpoints before the stop are the ones the full run
     would have written (training is deterministic, and the learning-rate schedule depends only on the
     planned total)."""
-    ckpts = sorted((run / "checkpoints").glob("agent_*_steps.zip"), key=lambda p: int(re.findall(r"_(\d+)_steps", p.name)[0]))
+    ckpts = checkpoints(run)
     if not ckpts:
         raise SystemExit(f"{run} has neither summary.json nor checkpoints")
     last = ckpts[-1]
-    decisions = int(re.findall(r"_(\d+)_steps", last.name)[0])
+    decisions = checkpoint_decisions(last.name)
     start = (run / "agent_bc.zip") if (run / "agent_bc.zip").is_file() else (run / "args.json")
     wall = last.stat().st_mtime - start.stat().st_mtime
     a = args["args"]

@@ -40,7 +40,7 @@ import time
 
 import numpy as np
 
-from ..ilqg import ILQGConfig, Solution
+from ..ilqg import ILQGConfig
 from ..problem import ReachProblem, stiction_twin
 from ..tasks import Target
 from .base import ObsLayout, PolicyBase
@@ -209,19 +209,13 @@ class MPCPolicy(PolicyBase):
                  "paper_plan_time": plan.stats["solve_time"]}
         xs, us, K, cost = plan.xs, plan.us, plan.K, plan.cost
         if self.rollout_coulomb == "stiction":
-            sol = self._warm_solve(self._tails[0], x0, xs, us, K, self._first_cfg)
+            sol = warm_solve(self._tails[0], x0, xs, us, K, self._first_cfg)
             xs, us, K, cost = sol.xs, sol.us, sol.K, sol.cost
             stats.update(refine_iterations=sol.iterations, refine_status=sol.status.name)
         stats["time"] = time.perf_counter() - t0
         nom = _Nominal(xs=xs, us=us, K=K, x0=np.array(x0, dtype=float), cost=float(cost), stats=stats)
         self._nominals.put(key, nom)
         return nom
-
-    @staticmethod
-    def _warm_solve(problem: ReachProblem, x: np.ndarray, xs: np.ndarray, us: np.ndarray, K: np.ndarray,
-                    cfg: ILQGConfig) -> Solution:
-        """:func:`~wam_ofc_gym.policies.ilqg.warm_solve`."""
-        return warm_solve(problem, x, xs, us, K, cfg)
 
     # ------------------------------------------------------------------ replanning
     def replan(self, j: int, x: np.ndarray, max_iter: int | None = None) -> Replan:
@@ -232,7 +226,7 @@ class MPCPolicy(PolicyBase):
         t0 = time.perf_counter()
         problem = self._tail(j)
         cfg = self._replan_cfg if max_iter is None else dataclasses.replace(self.config, max_iter=int(max_iter))
-        sol = self._warm_solve(problem, x, self.xs[i:], self.us[i:], self.K[i:], cfg)
+        sol = warm_solve(problem, x, self.xs[i:], self.us[i:], self.K[i:], cfg)
         dt = time.perf_counter() - t0
         rec = Replan(step=j * self.frame_skip, time=dt, iterations=int(sol.iterations), status=sol.status.name,
                      cost=float(sol.cost), initial_cost=sol.initial_cost)
