@@ -48,7 +48,7 @@ from .envs.perturbation import Obstacle
 from .cluster import check_where, run_jobs
 from .fileio import atomic_open, atomic_write_text
 from .ilqg import solve
-from .noise_study import assemble_study, plot_noise_study
+from .noise_study import assemble_study
 from .policies.ilqg import ILQGPolicy
 from .policies.mpc import MPCPolicy
 from .policies.min_jerk import condition_policy
@@ -57,6 +57,7 @@ from . import __version__
 from .claims import check_claims
 from .results_md import render_markdown
 from .reproduce_jobs import expected_cost, job_key, job_list, merge_study, run_job
+from .rl_agents import rl_agents, rl_controller_name
 from .rollout import run_episode, trial_perturbations
 
 #: Result keys of the paper's controllers, in table order (the paper's claims are checked among these).
@@ -246,58 +247,6 @@ def fig4_plans(seed: int = 0) -> dict:
     return out
 
 
-def rl_controller_name(path: str | os.PathLike) -> str:
-    """The result key of an RL agent in ``results.json``: ``"rl:"`` + the file's stem (``agents/ppo_s1.zip`` ->
-    ``"rl:ppo_s1"``)."""
-    return "rl:" + Path(path).stem
-
-
-def rl_agents(rl_model, *, trusted: bool = False, env_ids=None) -> list[dict]:
-    """The RL agents of :func:`reproduce`'s ``rl_model`` (``None``, a path, a directory or a sequence of them):
-    one ``{"name", "path", "env_id", "sha256", "bytes"}`` per agent file, each loaded (and so checked) now.
-
-    Raises:
-        ValueError: a missing file, a directory without ``*.zip``, two agents with one name, an agent that
-            does not load, or (with ``env_ids``) one trained on an env none of the tasks uses.
-    """
-    import hashlib
-
-    from .policies.sb3 import SB3Policy
-
-    if rl_model is None:
-        return []
-    items = [rl_model] if isinstance(rl_model, (str, os.PathLike)) else list(rl_model)
-    files: list[Path] = []
-    for item in items:
-        p = Path(item)
-        if p.is_dir():
-            found = sorted(p.glob("*.zip"))
-            if not found:
-                raise ValueError(f"rl_model: the directory {p} holds no agent .zip")
-            files += found
-        elif p.is_file():
-            files.append(p)
-        else:
-            raise ValueError(f"rl_model: no agent file or directory {p}")
-    agents, names = [], {}
-    for f in files:
-        name = rl_controller_name(f)
-        if name in names:
-            raise ValueError(f"rl_model: {f} and {names[name]} would both be the controller {name!r}; rename one")
-        names[name] = f
-        env_id = SB3Policy.load(f, trusted=trusted).spec.env_id  # the whole agent checked now
-        if env_ids is not None and env_id not in env_ids:
-            raise ValueError(f"rl_model {f} was trained on {env_id!r}, which none of the tasks uses ({sorted(env_ids)})")
-        data = f.read_bytes()
-        agents.append({"name": name, "path": str(f), "env_id": env_id, "sha256": hashlib.sha256(data).hexdigest(),
-                       "bytes": len(data)})
-    return agents
-
-
-def _fmt(mean: float, std: float, digits: int = 3) -> str:
-    return f"{mean:.{digits}f} ± {std:.{digits}f}"
-
-
 def reproduce(
     out: str | os.PathLike = "results",
     *,
@@ -352,24 +301,7 @@ def reproduce(
     jobs = job_list(task_keys, quick=quick, n_trials=n_trials, seed=seed, rl_agents=agents, rl_trusted=rl_trusted,
                     studies=studies)
     (out / "policies").mkdir(parents=True, exist_ok=True)
-    n_comp = 2 if quick else n_trials
-
-    results: dict = {
-        "meta": {
-            "quick": quick, "n_trials": n_trials, "seed": seed, "trial_perturbations": {
-                str(dof): {"qpos_noise_std": p.qpos_noise_std, "qvel_noise_std": p.qvel_noise_std,
-                           "torque_noise_std": list(p.torque_noise_std)}
-                for dof, p in ((d, trial_perturbations(d)) for d in (4, 7))},
-            "versions": {"wam_ofc_gym": __version__, "mujoco": mujoco.__version__, "numpy": np.__version__,
-                         "gymnasium": gym.__version__, "python": platform.python_version()},
-            "git": _git_commit(), "machine": {"platform": platform.platform(), "cpus": os.cpu_count()},
-            "studies": bool(studies),
-        },
-        "rl_agents": agents,
-        "tasks": {},
-        "plans": {},
-        "mpc": {},
-    }
+    results = _results_skeleton(quick, n_trials, seed, studies, agents)
     done: dict = {}
     keys = [job_key(j) for j in jobs]
 
@@ -386,8 +318,45 @@ def reproduce(
                                                           "loadavg_1min": os.getloadavg()[0],
                                                           "job_s": {k: where["durations"].get(k) for k in keys}},
                                                          indent=1))
-    keep: dict = {}
-    for job, key in zip(jobs, keys):  # assembled in the serial order, whatever order the jobs finished in
+    figures = _assemble(results, jobs, keys, done, n_comp=2 if quick else n_trials)
+    results["claims"] = check_claims(results)
+    results["meta"]["wall_time_s"] = time.perf_counter() - t_start
+    results["meta"]["loadavg_1min"] = os.getloadavg()[0]  # beside the timings (a shared machine is noisy)
+    if plots:
+        from .reproduce_figures import write_figures
+
+        write_figures(results, figures, out)
+    atomic_write_text(out / "results.json", json.dumps(results, indent=1, sort_keys=True, default=float))
+    atomic_write_text(out / "results.md", render_markdown(results))
+    return results
+
+
+def _results_skeleton(quick: bool, n_trials: int, seed: int, studies: bool, agents: list[dict]) -> dict:
+    """``results.json`` before any job: the run's settings, versions, git commit and machine."""
+    return {
+        "meta": {
+            "quick": quick, "n_trials": n_trials, "seed": seed, "trial_perturbations": {
+                str(dof): {"qpos_noise_std": p.qpos_noise_std, "qvel_noise_std": p.qvel_noise_std,
+                           "torque_noise_std": list(p.torque_noise_std)}
+                for dof, p in ((d, trial_perturbations(d)) for d in (4, 7))},
+            "versions": {"wam_ofc_gym": __version__, "mujoco": mujoco.__version__, "numpy": np.__version__,
+                         "gymnasium": gym.__version__, "python": platform.python_version()},
+            "git": _git_commit(), "machine": {"platform": platform.platform(), "cpus": os.cpu_count()},
+            "studies": bool(studies),
+        },
+        "rl_agents": agents,
+        "tasks": {},
+        "plans": {},
+        "mpc": {},
+    }
+
+
+def _assemble(results: dict, jobs: list[dict], keys: list[str], done: dict, n_comp: int) -> dict:
+    """Fill ``results`` from the finished jobs (``done``, by key) in the serial order, whatever order they
+    finished in; returns the figure inputs for :func:`~wam_ofc_gym.reproduce_figures.write_figures`
+    (``fig5``, ``fig4``, ``compliance``, ``mpc_episode``, ``noise``: each ``None`` if not run)."""
+    figures: dict = {"fig5": None}
+    for job, key in zip(jobs, keys):
         if job["kind"] != "task":
             continue
         r = done[key]
@@ -395,12 +364,12 @@ def reproduce(
         results["tasks"].setdefault(job["key"], {})[job["target"]] = r["row"]
         results["mpc"].setdefault(job["key"], {})[job["target"]] = r["mpc"]
         if r["fig5"] is not None:
-            keep["fig5"] = r["fig5"]
-    f4 = done.get("reproduce-fig4")
+            figures["fig5"] = r["fig5"]
+    f4 = figures["fig4"] = done.get("reproduce-fig4")
     if f4 is not None:
         results["fig4"] = {k: f4[k] for k in ("violation_without", "violation_with", "converged_without", "converged_with")}
         results["fig4"]["target"] = list(FIG4_TARGET)
-    comp = done.get("reproduce-compliance")
+    comp = figures["compliance"] = done.get("reproduce-compliance")
     if comp is not None:
         results["compliance"] = {"obstacle": {"pos": list(COMPLIANCE_OBSTACLE.pos), "radius": COMPLIANCE_OBSTACLE.radius,
                                               "stiffness_time": COMPLIANCE_OBSTACLE.stiffness_time},
@@ -411,53 +380,20 @@ def reproduce(
             results[name] = merge_study(parts)
     if "reproduce-rate" in done:
         results["rate"] = done["reproduce-rate"]
-    mpc_rec = done.get("reproduce-mpc_episode")
+    figures["mpc_episode"] = done.get("reproduce-mpc_episode")
     noise_jobs = [j for j in jobs if j["kind"] == "noise"]
-    noise = None
+    figures["noise"] = None
     if noise_jobs:
         seed_n, trials_n, sigmas_n, tasks_n = noise_jobs[0]["study"]
-        noise = assemble_study([j["args"] for j in noise_jobs], [done[job_key(j)] for j in noise_jobs],
-                               seed_n, trials_n, sigmas_n, tasks_n)
+        noise = figures["noise"] = assemble_study([j["args"] for j in noise_jobs], [done[job_key(j)] for j in noise_jobs],
+                                                  seed_n, trials_n, sigmas_n, tasks_n)
         results["noise_study"] = {k: v for k, v in noise.items() if k != "series"}  # series only feed the figures
-
-    # gains of the center plan (Fig. 5 claims)
-    if "fig5" in keep:
-        gp = gain_profile(keep["fig5"]["K"])
+    if figures["fig5"] is not None:  # gains of the center plan (Fig. 5 claims)
+        gp = gain_profile(figures["fig5"]["K"])
         results["gains_center"] = {k: (v.tolist() if isinstance(v, np.ndarray) and k != "norm" else v)
                                    for k, v in gp.items() if k != "norm"}
-    results["claims"] = check_claims(results)
-    results["meta"]["wall_time_s"] = time.perf_counter() - t_start
-    results["meta"]["loadavg_1min"] = os.getloadavg()[0]  # beside the timings (a shared machine is noisy)
-
-    if plots:
-        from . import plots as P
-
-        if "fig5" in keep:
-            f5 = keep["fig5"]
-            P.fig5_trajectories(f5["t_plan"], f5["xs4"], f5["t"], f5["qs"], f5["K"], out / "fig5_trajectories.png",
-                                task="WamReach4-v0, center target, trial variation")
-        if f4 is not None:
-            P.fig4_limits(f4["t"], f4["q_without"], f4["q_with"], f4["q_limits"], out / "fig4_limits.png")
-        for key in results["tasks"]:
-            if key == "wam4":
-                P.fig6_comparison(results["tasks"][key], LABELS, PAPER[key], out / "fig6_comparison.png",
-                                  controllers=CONTROLLERS,
-                                  title="Fig. 6: minimum jerk (a)-(d) vs ILQG (and ILQG-MPC), 4-DoF arm, every target")
-            name = {"wam4": "table2_wam4.png", "wam7": "table3_wam7.png", "wam7pose": "table4_wam7pose.png"}[key]
-            P.table_figure(results["tasks"][key], PAPER[key], out / name,
-                           title=f"Table {TASKS[key].table} ({TASKS[key].env_id}): ILQG and ILQG-MPC, simulation vs paper")
-        if mpc_rec is not None:
-            P.fig_mpc_episode(mpc_rec, out / "fig_mpc_episode.png")
-        if noise is not None:
-            plot_noise_study(noise, out)
-        if comp is not None:
-            traces = comp["traces"]
-            P.fig7_compliance(np.arange(1, len(traces["ilqg"][0]) + 1) * 0.002, traces, out / "fig7_compliance.png",
-                              final_error_mm={c: a["target_error_mm"]["mean"] for c, a in comp["controllers"].items()})
-
-    atomic_write_text(out / "results.json", json.dumps(results, indent=1, sort_keys=True, default=float))
-    atomic_write_text(out / "results.md", render_markdown(results))
-    return results
+    return figures
 
 
-__all__ = ["CONTROLLERS", "PAPER", "PAPER_CONTROLLERS", "TASKS", "check_claims", "render_markdown", "reproduce"]
+__all__ = ["CONTROLLERS", "PAPER", "PAPER_CONTROLLERS", "TASKS", "check_claims", "render_markdown", "reproduce", "rl_agents",
+           "rl_controller_name"]
