@@ -15,17 +15,9 @@ from __future__ import annotations
 import argparse
 import json
 
+from wam_ofc_gym.cluster import makespan
 from wam_ofc_gym.reproduce import TASKS
 from wam_ofc_gym.reproduce_jobs import expected_cost, job_key, job_list
-
-
-def makespan(durations: list, workers: int) -> float:
-    """Greedy list schedule: each job, in the given order, starts on the worker free first; the last end, s."""
-    free = [0.0] * workers
-    for d in durations:
-        i = free.index(min(free))
-        free[i] += d
-    return max(free)
 
 
 def main(argv=None) -> dict:

@@ -82,3 +82,25 @@ def test_library_and_parallel_tables():
     assert "| local:2 | 300 s | 0.5 |" in out and "Speed-up 2.00x" in out and "yes, exactly" in out
     changed = {**parallel, "tasks": {"wam4": {"center": {"ilqg": {"total_cost": {"mean": 97.6}}}}}}
     assert "apart from timings: no" in parallel_table(serial, changed)
+
+
+def test_parallel_why_from_job_times_and_the_overhead_bench():
+    """The 2-worker run's explanation: per-job slowdown (sum of job times), the greedy longest-first schedule
+    of the serial times (cluster.makespan, worked by hand) and the bench's ratios, every number from its input."""
+    from wam_ofc_gym.cluster import makespan
+    from wam_ofc_gym.report import parallel_why
+
+    assert makespan([5.0, 4.0, 3.0, 3.0, 3.0], 2) == 10.0  # 5 | 4, then 3 on the 4 (7), on the 5 (8), on the 7 (10)
+    assert makespan([3.0, 3.0, 3.0, 4.0, 5.0], 2) == 11.0  # the given order matters: 3|3, 6|3, 6|7, 11|7
+    assert makespan([], 2) == 0.0 and makespan([2.0], 3) == 2.0
+    serial = {"wall_s": 20.0, "job_s": {"a": 8.0, "b": 6.0, "c": 4.0, "d": 2.0}}
+    par = {"wall_s": 13.0, "job_s": {"a": 10.0, "b": 7.5, "c": 5.0, "d": 2.5}}
+    ovh = {"task": "wam4", "target": "center", "rounds": 1, "load1": 2.2, "worker_over_process": 0.96,
+           "two_processes_over_one": 1.24, "median_job_s": {"process": 53.0, "local1": 51.0, "local1_profiler": 70.0,
+                                                            "process2": 65.5, "local2": 75.0}}
+    text = parallel_why(serial, par, ovh)
+    assert "a job took 1.25x its serial time" in text  # 25 / 20
+    assert "would take 10 s (2.00x)" in text  # 8 | 6, then 4 on the 6 (10), 2 on the 8 (10)
+    assert "53 s in a plain process, 51 s on one Dask worker (0.96x), 70 s with Dask's profiler" in text
+    assert "66 s each (median) in two plain processes (1.24x" in text and "75 s on two workers (1.15x that)" in text
+    assert "dask_overhead" not in parallel_why(serial, par, None)

@@ -26,8 +26,23 @@ import os
 import time
 from collections.abc import Callable, Sequence
 
+#: Dask settings of the LocalCluster workers :func:`run_jobs` starts: no statistical profiler. It samples the
+#: running job's stack every 10 ms from a thread of the job's process, which slows these CPU-bound Python jobs
+#: by about a third (``bench/dask_overhead.py`` measures it; README, "Sweeps"). The dashboard's profile pages
+#: stay empty.
+LOCAL_WORKER_CONFIG = {"distributed.worker.profile.enabled": False}
+
 #: How a missing Dask is reported.
 INSTALL_HINT = 'Dask is not installed: pip install -e ".[cluster]" (or run serially with --workers 0)'
+
+
+def makespan(durations, workers: int) -> float:
+    """Wall time, s, of jobs of ``durations`` (s) on ``workers`` under :func:`run_jobs`'s greedy schedule: each
+    job, in the given order, starts on the worker free first (start-up and transfers not counted)."""
+    free = [0.0] * workers
+    for d in durations:
+        free[free.index(min(free))] += d
+    return max(free)
 
 
 def check_where(workers, scheduler) -> tuple[int | None, str | None]:
@@ -139,8 +154,11 @@ def run_jobs(
             distributed = _import_distributed()
             cluster = None
             if scheduler is None:
-                cluster = distributed.LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                                                   host="127.0.0.1", dashboard_address="127.0.0.1:0")
+                import dask
+
+                with dask.config.set(LOCAL_WORKER_CONFIG):  # the workers are started with it
+                    cluster = distributed.LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                                                       host="127.0.0.1", dashboard_address="127.0.0.1:0")
                 info["where"] = f"local:{workers}"
             else:
                 info["where"] = scheduler
@@ -192,4 +210,4 @@ def run_jobs(
     return info
 
 
-__all__ = ["INSTALL_HINT", "check_where", "run_jobs"]
+__all__ = ["INSTALL_HINT", "LOCAL_WORKER_CONFIG", "check_where", "makespan", "run_jobs"]

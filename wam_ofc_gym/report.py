@@ -27,12 +27,15 @@ import re
 from pathlib import Path
 
 __all__ = ["BLOCKS", "ENV_BENCH", "LIBRARY_BENCH", "PARALLEL_RESULTS", "bench_tables", "claims_list", "library_table",
-           "load_bench", "mpc_table", "parallel_table", "reproduction_table", "throughput_tables", "update_readme"]
+           "load_bench", "mpc_table", "parallel_table", "parallel_why", "reproduction_table", "throughput_tables",
+           "update_readme"]
 
 #: File name of the throughput bench lines, looked up beside the solver bench file.
 ENV_BENCH = "bench_env.jsonl"
 #: Files of ``bench/library_warm.py``'s JSON line per arm, looked up beside the solver bench file.
 LIBRARY_BENCH = ("library_warm_wam4.json", "library_warm_wam7.json")
+#: ``bench/dask_overhead.py``'s lines, looked up beside the solver bench file.
+OVERHEAD_BENCH = "bench_dask_overhead.jsonl"
 #: The reproduction run on 2 workers, looked up beside ``results.json``.
 PARALLEL_RESULTS = Path("workers2") / "results.json"
 
@@ -224,10 +227,34 @@ def library_table(lines: list[dict]) -> str:
     return "\n".join(out)
 
 
-def parallel_table(serial: dict, parallel: dict) -> str:
+def parallel_why(serial_times: dict, parallel_times: dict, overhead: dict | None) -> str:
+    """Where the 2-worker run's time goes: each job's slowdown on the workers (``job_times.json`` of both
+    runs), the schedule the serial job times would allow, and ``bench/dask_overhead.py``'s summary line."""
+    from .cluster import makespan
+
+    js, jp = serial_times["job_s"], parallel_times["job_s"]
+    slow = sum(jp.values()) / sum(js.values())
+    ms = makespan(sorted(js.values(), reverse=True), 2)
+    text = (f"Summed over the {len(js)} jobs, a job took {slow:.2f}x its serial time on the workers. The serial job "
+            f"times, longest first on 2 workers, would take {ms:.0f} s ({serial_times['wall_s'] / ms:.2f}x): the rest "
+            "of the gap is that slowdown.")
+    if overhead is not None:
+        m = overhead["median_job_s"]
+        text += (f" `python bench/dask_overhead.py` (the {overhead['task']} {overhead['target']} task, {overhead['rounds']} "
+                 f"round(s), load {overhead['load1']:.1f}) times one job alone: {m['process']:.0f} s in a plain process, "
+                 f"{m['local1']:.0f} s on one Dask worker ({overhead['worker_over_process']:.2f}x), {m['local1_profiler']:.0f} s "
+                 "with Dask's profiler (off on the workers `run_jobs` starts); and two at once: "
+                 f"{m['process2']:.0f} s each (median) in two plain processes "
+                 f"({overhead['two_processes_over_one']:.2f}x: what the two cores cost each other on this job, without "
+                 f"Dask), {m['local2']:.0f} s on two workers ({m['local2'] / m['process2']:.2f}x that).")
+    return text
+
+
+def parallel_table(serial: dict, parallel: dict, why: str | None = None) -> str:
     """Wall times of the serial reproduction (``serial`` results.json) and of the same run on 2 workers
     (``parallel``), their ratio, and whether the two agree outside their timings
-    (:func:`~wam_ofc_gym.compare.without_timings`: every number but wall times, load, place and commit)."""
+    (:func:`~wam_ofc_gym.compare.without_timings`: every number but wall times, load, place and commit);
+    ``why`` (:func:`parallel_why`) is appended."""
     from .compare import without_timings
 
     same = without_timings(parallel) == without_timings(serial)
@@ -240,7 +267,7 @@ def parallel_table(serial: dict, parallel: dict) -> str:
         f"{tp:.0f} s | {parallel['meta']['loadavg_1min']:.1f} |",
         "", f"Speed-up {ts / tp:.2f}x; the two results agree apart from timings: "
         f"{'yes, exactly' if same else 'no'} (commits {serial['meta']['git']['commit'][:7]} / "
-        f"{parallel['meta']['git']['commit'][:7]})."])
+        f"{parallel['meta']['git']['commit'][:7]})."] + ([] if why is None else ["", why]))
 
 
 #: README blocks and the function generating each (from the reproduction results and the bench lines).
@@ -277,7 +304,12 @@ def update_readme(readme: str | Path, results: str | Path, bench: str | Path, ch
     par = Path(results).parent / PARALLEL_RESULTS
     if par.exists():
         par_res = json.loads(par.read_text())
-        blocks["parallel"] = lambda results, bench: parallel_table(results, par_res)
+        times = [p.with_name("job_times.json") for p in (Path(results), par)]
+        ovh = [ln for ln in load_bench(Path(bench).with_name(OVERHEAD_BENCH)) if ln.get("case") == "summary"] \
+            if Path(bench).with_name(OVERHEAD_BENCH).exists() else []
+        why = parallel_why(*(json.loads(t.read_text()) for t in times), ovh[-1] if ovh else None) \
+            if all(t.exists() for t in times) else None
+        blocks["parallel"] = lambda results, bench: parallel_table(results, par_res, why)
     from .report_rl import RL_RESULTS, agents_table, load_agent_records, rl_table
 
     rl = Path(results).parent / RL_RESULTS
