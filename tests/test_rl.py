@@ -265,6 +265,41 @@ def test_guided_imitation_smoke(tmp_path):
         Teacher(policy.spec, 0, np.random.default_rng(0))
 
 
+def test_teacher_augmented_labels_are_its_feedback_law():
+    """Teacher.rollouts(augment=M): each visited state is followed by M copies with (q, q̇) moved and the rest
+    of the observation kept, each labelled with ū_j + L_j (x − x̄_j) of the plan (recomputed here from the
+    plan's arrays, clipped to the actuators, relative to g(q) of the moved q); augment=0 gives no copies."""
+    from train.guided import Teacher, action_label
+
+    spec = RLEnvSpec(env_id="WamReach4-v0", frame_skip=10, gravity_compensated=True, torque_limit=15.0)
+    teacher = Teacher(spec, 1, np.random.default_rng(3), workers=0)
+    u = teacher.env.unwrapped
+    sq, sqd = u.obs_slices["qpos"], u.obs_slices["qvel"]
+    plain, lab0, cost0 = teacher.rollouts(None, 1, np.random.default_rng(5), 0.0)
+    obs, lab, cost = teacher.rollouts(None, 1, np.random.default_rng(5), 0.0, augment=2, augment_std=(0.05, 0.5))
+    n = len(plain)
+    assert n == 80 and obs.shape == (3 * n, plain.shape[1]) and lab.shape == (3 * n, 4)
+    # the teacher acts on the visited states only: its path and labels there are the plain rollout's
+    np.testing.assert_array_equal(obs[::3], plain)
+    np.testing.assert_array_equal(lab[::3], lab0)
+    assert cost == cost0
+    plan, lo, hi = teacher.plans[0], u.model.actuator_ctrlrange[:, 0], u.model.actuator_ctrlrange[:, 1]
+    rest = np.ones(plain.shape[1], bool)
+    rest[sq] = rest[sqd] = False
+    for j in range(0, n, 7):
+        for c in (1, 2):
+            o = obs[3 * j + c]
+            np.testing.assert_array_equal(o[rest], plain[j][rest])  # target and phase kept
+            x = np.concatenate([o[sq], o[sqd]])
+            torque = np.clip(plan.us[j] + plan.K[j] @ (x - plan.xs[j]), lo, hi)
+            np.testing.assert_allclose(lab[3 * j + c], action_label(torque, teacher._g(o), teacher.low, teacher.high),
+                                       atol=1e-12)
+    offsets = np.abs(np.concatenate([obs[1::3, sq], obs[2::3, sq]]) - np.concatenate([plain[:, sq]] * 2))
+    assert 0.0 < offsets.max() < 5 * 0.05 and np.median(offsets) < 0.05
+    with pytest.raises(ValueError, match="augment"):
+        teacher.rollouts(None, 1, np.random.default_rng(5), 0.0, augment=-1)
+
+
 def test_select_by_validation_targets(trained, tmp_path):
     """train/select.py: candidates in step order (numeric), the choice is copied with its sidecar and loads."""
     import shutil

@@ -20,8 +20,10 @@ Koltun, ICML 2013):
    applies the teacher's action with probability ``dagger_beta``^r and the current student's otherwise, and
    the teacher labels every visited state. The episodes carry the trial perturbations of
    :func:`~wam_ofc_gym.rollout.trial_perturbations` and, in rollouts of the student, Gaussian action noise,
-   so the data cover the states around the reaches. The policy's mean action is fitted to the aggregated
-   labels by mean squared error (in the agent's [-1, 1] units).
+   so the data cover the states around the reaches. ``--augment M`` adds M labelled copies of every visited
+   state with (q, q̇) moved at random: the teacher's feedback law there, so the student is shown the gains L_k
+   and not only the path (default 0, what the shipped agents were trained with). The policy's mean action is
+   fitted to the aggregated labels by mean squared error (in the agent's [-1, 1] units).
 3. **Critic.** The value network is fitted to Monte-Carlo returns of the imitating policy under the training
    reward, so that PPO's first updates do not follow a random critic.
 4. **RL.** PPO (``ppo`` entry of hyperparams.yml, with ``--finetune-*`` overrides) fine-tunes on the
@@ -70,6 +72,13 @@ class Args(TrainArgs):
     """in round r >= 1 each step applies the teacher's action with probability beta^r (Ross et al.'s mixture)"""
     action_noise: float = 0.05
     """std of the Gaussian noise on the student's action in DAgger rollouts (agent units, [-1, 1] = the box)"""
+    augment: int = 0
+    """extra labelled states per visited state: the state (q, q̇) moved by Gaussian noise of a uniform random
+    fraction of --augment-q-std / --augment-qd-std, labelled by the teacher's feedback law there"""
+    augment_q_std: float = 0.03
+    """largest std of the joint-angle offsets of --augment, rad"""
+    augment_qd_std: float = 0.3
+    """largest std of the joint-speed offsets of --augment, rad/s"""
     bc_epochs: int = 30
     """passes over the aggregated data per round"""
     bc_lr: float = 1e-3
@@ -173,18 +182,24 @@ class Teacher:
         u = self.env.unwrapped
         return u.gravity_compensation(obs[u.obs_slices["qpos"]])
 
-    def rollouts(self, student, n_episodes: int, rng: np.random.Generator, noise: float, beta: float = 0.0):
+    def rollouts(self, student, n_episodes: int, rng: np.random.Generator, noise: float, beta: float = 0.0,
+                 augment: int = 0, augment_std: tuple[float, float] = (0.03, 0.3)):
         """Run ``n_episodes`` perturbed episodes per target; returns (obs (M, n_obs), labels (M, nu) in agent
         units, mean total cost of the episodes).
 
         ``student`` is ``None`` (the teacher acts) or ``obs -> agent action``; ``noise`` is the std of the
         Gaussian noise added to the student's action; with probability ``beta`` a step applies the teacher's
-        action instead (DAgger's mixture policy).
+        action instead (DAgger's mixture policy). ``augment``: labelled copies of every visited state with
+        (q, q̇) moved by N(0, (s·σ_q)², (s·σ_q̇)²), s ~ U(0, 1), ``augment_std = (σ_q rad, σ_q̇ rad/s)``: the
+        teacher's u = ū_k + L_k (x − x̄_k) there, so the student sees the gains and not only the path.
         """
         if not 0.0 <= beta <= 1.0:
             raise ValueError(f"beta must be in [0, 1], got {beta!r}")
+        if augment < 0 or min(augment_std) < 0:
+            raise ValueError(f"augment and augment_std must be >= 0, got {augment!r}, {augment_std!r}")
         obs_list, lab_list, costs = [], [], []
         env, policy = self.env, self.policy
+        sq, sqd = env.unwrapped.obs_slices["qpos"], env.unwrapped.obs_slices["qvel"]
         for t in self.targets:
             for _ in range(n_episodes):
                 obs, info = env.reset(seed=int(rng.integers(2**31)), options={"target": t, "perturbations": self.perturbations})
@@ -194,6 +209,12 @@ class Teacher:
                     a_t = action_label(policy.act(obs), self._g(obs), self.low, self.high)
                     obs_list.append(obs.copy())
                     lab_list.append(a_t)
+                    for _ in range(augment):
+                        o, scale = obs.copy(), rng.uniform()
+                        o[sq] += scale * augment_std[0] * rng.standard_normal(sq.stop - sq.start)
+                        o[sqd] += scale * augment_std[1] * rng.standard_normal(sqd.stop - sqd.start)
+                        obs_list.append(o)
+                        lab_list.append(action_label(policy.act(o), self._g(o), self.low, self.high))
                     if student is None or (beta > 0.0 and rng.random() < beta):
                         a = a_t
                     else:
@@ -272,7 +293,8 @@ def make_pretrain(args: Args):
         data_o, data_a, rounds = [], [], []
         for r in range(args.dagger_rounds):
             o, a, cost = teacher.rollouts(None if r == 0 else student, args.episodes_per_target, rng,
-                                          args.action_noise, args.dagger_beta ** r)
+                                          args.action_noise, args.dagger_beta ** r, args.augment,
+                                          (args.augment_q_std, args.augment_qd_std))
             data_o.append(o)
             data_a.append(a)
             O = torch.as_tensor(np.concatenate(data_o), dtype=torch.float32)
