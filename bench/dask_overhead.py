@@ -22,9 +22,11 @@ One JSON line per case and round (with the 1-minute load), then a summary line.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import os
 import statistics
+from unittest import mock
 
 
 #: The cases, in the order of a round.
@@ -40,31 +42,23 @@ def _timed_job(job: dict) -> float:
 
 def run_case(case: str, job: dict) -> list[float]:
     """The job's duration(s), s, in ``case`` (module docstring)."""
-    import dask
-
     if case == "process2":  # two plain processes at once, no Dask
         import multiprocessing as mp
 
         with mp.get_context("spawn").Pool(2) as pool:
             return pool.map(_timed_job, [job, job])
 
-    from wam_ofc_gym.cluster import run_jobs
+    from wam_ofc_gym import cluster
     from wam_ofc_gym.reproduce_jobs import run_job
 
     n = 2 if case == "local2" else 1
     keys = [f"job-{i}" for i in range(n)]
-    cfg = {"distributed.worker.profile.enabled": True} if case == "local1_profiler" else {}
-    with dask.config.set(cfg):  # LOCAL_WORKER_CONFIG is applied inside run_jobs, after (and over) this
-        if case == "local1_profiler":
-            import wam_ofc_gym.cluster as cl
-
-            saved, cl.LOCAL_WORKER_CONFIG = cl.LOCAL_WORKER_CONFIG, {}
-        try:
-            out = run_jobs(run_job, [job] * n, keys=keys, on_result=lambda j, r: None, workers=0 if case == "process" else n,
-                           progress=False, priorities=[1.0] * n, log=lambda *a: None)
-        finally:
-            if case == "local1_profiler":
-                cl.LOCAL_WORKER_CONFIG = saved
+    # local1_profiler: the workers without LOCAL_WORKER_CONFIG, i.e. with Dask's defaults (profiler on)
+    plain = mock.patch.object(cluster, "LOCAL_WORKER_CONFIG", {}) if case == "local1_profiler" else contextlib.nullcontext()
+    with plain:
+        out = cluster.run_jobs(run_job, [job] * n, keys=keys, on_result=lambda j, r: None,
+                               workers=0 if case == "process" else n, progress=False, priorities=[1.0] * n,
+                               log=lambda *a: None)
     return [out["durations"][k] for k in keys]
 
 

@@ -250,6 +250,16 @@ def parallel_why(serial_times: dict, parallel_times: dict, overhead: dict | None
     return text
 
 
+def _parallel_why_from_files(serial: Path, parallel: Path, overhead: Path) -> str | None:
+    """:func:`parallel_why` from the ``job_times.json`` beside each results file and the last summary line of
+    the ``overhead`` bench file (if any); ``None`` without both job-time files."""
+    times = [p.with_name("job_times.json") for p in (serial, parallel)]
+    if not all(t.exists() for t in times):
+        return None
+    summaries = [ln for ln in load_bench(overhead) if ln.get("case") == "summary"] if overhead.exists() else []
+    return parallel_why(*(json.loads(t.read_text()) for t in times), summaries[-1] if summaries else None)
+
+
 def parallel_table(serial: dict, parallel: dict, why: str | None = None) -> str:
     """Wall times of the serial reproduction (``serial`` results.json) and of the same run on 2 workers
     (``parallel``), their ratio, and whether the two agree outside their timings
@@ -304,11 +314,7 @@ def update_readme(readme: str | Path, results: str | Path, bench: str | Path, ch
     par = Path(results).parent / PARALLEL_RESULTS
     if par.exists():
         par_res = json.loads(par.read_text())
-        times = [p.with_name("job_times.json") for p in (Path(results), par)]
-        ovh = [ln for ln in load_bench(Path(bench).with_name(OVERHEAD_BENCH)) if ln.get("case") == "summary"] \
-            if Path(bench).with_name(OVERHEAD_BENCH).exists() else []
-        why = parallel_why(*(json.loads(t.read_text()) for t in times), ovh[-1] if ovh else None) \
-            if all(t.exists() for t in times) else None
+        why = _parallel_why_from_files(Path(results), par, Path(bench).with_name(OVERHEAD_BENCH))
         blocks["parallel"] = lambda results, bench: parallel_table(results, par_res, why)
     from .report_rl import RL_RESULTS, agents_table, load_agent_records, rl_table
 
