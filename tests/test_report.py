@@ -104,3 +104,5 @@ def test_parallel_why_from_job_times_and_the_overhead_bench():
     assert "53 s in a plain process, 51 s on one Dask worker (0.96x), 70 s with Dask's profiler" in text
     assert "66 s each (median) in two plain processes (1.24x" in text and "75 s on two workers (1.15x that)" in text
     assert "dask_overhead" not in parallel_why(serial, par, None)
+    ovh["median_job_s"]["local1_trim"] = 64.4  # a bench file with the MALLOC_TRIM_THRESHOLD_ case
+    assert "70 s with Dask's profiler, 64 s with its `MALLOC_TRIM_THRESHOLD_` (both off" in parallel_why(serial, par, ovh)

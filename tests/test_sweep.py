@@ -138,3 +138,23 @@ def test_remote_scheduler_survives_a_killed_worker_with_the_same_table(tmp_path)
         assert killed and killed["done_before"] < 24 and procs[1].wait(5) == -signal.SIGKILL
         assert r["where"] == address and r["ran"] == 24
         assert (out / "results.csv").read_text() == _serial(tmp_path, spec)
+
+
+def test_local_workers_keep_plain_malloc_and_no_profiler(monkeypatch):
+    """The LocalCluster's workers run without Dask's MALLOC_TRIM_THRESHOLD_ (glibc's adaptive mmap threshold
+    stays on) and without its profiler, but with its one-thread BLAS limit; this process's settings are kept."""
+    pytest.importorskip("distributed")
+    import dask
+
+    from wam_ofc_gym.cluster import run_jobs
+
+    monkeypatch.delenv("MALLOC_TRIM_THRESHOLD_", raising=False)
+    got = {}
+    names = ["MALLOC_TRIM_THRESHOLD_", "OPENBLAS_NUM_THREADS"]
+    run_jobs(os.getenv, names, keys=names, on_result=got.__setitem__, workers=1, progress=False, log=lambda s: None)
+    assert got == {"MALLOC_TRIM_THRESHOLD_": None, "OPENBLAS_NUM_THREADS": "1"}
+    key = "distributed.worker.profile.enabled"
+    run_jobs(dask.config.get, [key], keys=["profile"], on_result=got.__setitem__, workers=1, progress=False,
+             log=lambda s: None)
+    assert got[key] is False
+    assert dask.config.get(key) is True and "MALLOC_TRIM_THRESHOLD_" not in os.environ
