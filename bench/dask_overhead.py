@@ -2,7 +2,7 @@
 worker (as :func:`wam_ofc_gym.cluster.run_jobs` starts it, and with either of the two Dask defaults it turns
 off put back) and on two workers at once.
 
-    python bench/dask_overhead.py [--rounds 1] [--task wam4] [--target center]
+    python bench/dask_overhead.py [--rounds 1] [--task wam7] [--target center]
 
 The job is one table task of ``wam-ofc reproduce`` (:func:`wam_ofc_gym.reproduce_jobs.run_job`: the plan, the
 baselines and every controller's trials), timed where it runs (:func:`wam_ofc_gym.cluster.run_jobs`'s
@@ -80,7 +80,8 @@ def main(argv=None) -> list[dict]:
 
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("--rounds", type=int, default=1, help="paired rounds (default 1)")
-    p.add_argument("--task", default="wam4", choices=list(TASKS), help="table task (default wam4)")
+    p.add_argument("--task", default="wam7", choices=list(TASKS),
+                   help="table task (default wam7: the 7-DoF jobs are the reproduction's longest)")
     p.add_argument("--target", default="center", help="target of the task (default center)")
     p.add_argument("--cases", default=",".join(CASES), help=f"comma-separated subset of {','.join(CASES)}")
     a = p.parse_args(argv)
