@@ -101,7 +101,7 @@ def test_parallel_why_from_job_times_and_the_overhead_bench():
     text = parallel_why(serial, par, ovh)
     assert "a job took 1.25x its serial time" in text  # 25 / 20
     assert "would take 10 s (2.00x)" in text  # 8 | 6, then 4 on the 6 (10), 2 on the 8 (10)
-    assert "53 s in a plain process, 51 s on one Dask worker (0.96x), 70 s with Dask's profiler" in text
+    assert "53 s in a plain process, 51 s on one Dask worker (0.96x), 70 s with Dask's profiler (off on" in text
     assert "66 s each (median) in two plain processes (1.24x" in text and "75 s on two workers (1.15x that)" in text
     assert "dask_overhead" not in parallel_why(serial, par, None)
     ovh["median_job_s"]["local1_trim"] = 64.4  # a bench file with the MALLOC_TRIM_THRESHOLD_ case

@@ -33,9 +33,9 @@ from collections.abc import Callable, Sequence
 #:   process, which slows these CPU-bound Python jobs (the dashboard's profile pages stay empty);
 #: * no ``MALLOC_TRIM_THRESHOLD_`` (Dask's nanny sets it to 64 KiB before it spawns a worker). Setting it turns
 #:   off glibc's adaptive mmap threshold, so every array over 128 KiB (a 7-DoF plan's gains: 800 x 7 x 14
-#:   doubles, 613 KiB) is mapped and unmapped afresh and its pages faulted in again: one 7-DoF table job took 2.8 M minor
-#:   page faults instead of 30 k, 13.6 s of system time instead of 0.2 s, and 1.27x the CPU time. The thread
-#:   limits of the same setting (``OMP_NUM_THREADS=1`` ...) are kept.
+#:   doubles, 613 KiB) is mapped and unmapped afresh and its pages faulted in again: one 7-DoF table job took
+#:   2.8 M minor page faults instead of 30 k, 13.6 s of system time instead of 0.2 s, and 1.27x the CPU time.
+#:   The thread limits of the same setting (``OMP_NUM_THREADS=1`` ...) are kept.
 LOCAL_WORKER_CONFIG = {"distributed.worker.profile.enabled": False,
                        "distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": None}
 

@@ -240,12 +240,13 @@ def parallel_why(serial_times: dict, parallel_times: dict, overhead: dict | None
             "of the gap is that slowdown.")
     if overhead is not None:
         m = overhead["median_job_s"]
+        # the Dask defaults the workers run without, each timed back on (older bench files lack the trim case)
+        back = [f"{m['local1_profiler']:.0f} s with Dask's profiler"] + (
+            [f"{m['local1_trim']:.0f} s with its `MALLOC_TRIM_THRESHOLD_`"] if "local1_trim" in m else [])
         text += (f" `python bench/dask_overhead.py` (the {overhead['task']} {overhead['target']} task, {overhead['rounds']} "
                  f"round(s), load {overhead['load1']:.1f}) times one job alone: {m['process']:.0f} s in a plain process, "
-                 f"{m['local1']:.0f} s on one Dask worker ({overhead['worker_over_process']:.2f}x), {m['local1_profiler']:.0f} s "
-                 "with Dask's profiler" + (f", {m['local1_trim']:.0f} s with its `MALLOC_TRIM_THRESHOLD_`"
-                                           if "local1_trim" in m else "")
-                 + " (both off on the workers `run_jobs` starts); and two at once: "
+                 f"{m['local1']:.0f} s on one Dask worker ({overhead['worker_over_process']:.2f}x), {', '.join(back)} "
+                 f"({'both ' if len(back) == 2 else ''}off on the workers `run_jobs` starts); and two at once: "
                  f"{m['process2']:.0f} s each (median) in two plain processes "
                  f"({overhead['two_processes_over_one']:.2f}x: what the two cores cost each other on this job, without "
                  f"Dask), {m['local2']:.0f} s on two workers ({m['local2'] / m['process2']:.2f}x that).")
