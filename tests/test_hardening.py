@@ -498,6 +498,36 @@ def test_sb3_custom_policy_class_needs_trust(agents, tmp_path):
     assert not (tmp_path / "x").exists()
 
 
+def test_sb3_agent_with_a_torch_activation_loads_without_unpickling(tmp_path):
+    """policy_kwargs with activation_fn=ReLU are pickled by SB3; the safe loader rebuilds them from the dump
+    (same actions as SB3's own load), and refuses a class it does not know, naming the entry."""
+    import torch
+    from stable_baselines3 import PPO
+
+    from wam_ofc_gym.policies import SB3Policy
+    from wam_ofc_gym.wrappers import RLEnvSpec, make_rl_env
+
+    env = make_rl_env("WamReach4-v0", frame_skip=40, monitor=False)
+    model = PPO("MlpPolicy", env, seed=0, device="cpu", n_steps=16, batch_size=8,
+                policy_kwargs={"net_arch": [8], "activation_fn": torch.nn.ReLU, "log_std_init": -2.0})
+    model.save(tmp_path / "relu.zip")
+    RLEnvSpec("WamReach4-v0", frame_skip=40, algo="ppo", obs_dim=12, act_dim=4).save(tmp_path / "relu.zip")
+    pol, ref = SB3Policy.load(tmp_path / "relu.zip"), SB3Policy.load(tmp_path / "relu.zip", trusted=True)
+    assert isinstance(pol.model.policy.mlp_extractor.policy_net[1], torch.nn.ReLU)
+    assert float(pol.model.policy.log_std.detach()[0]) == -2.0
+    obs, info = pol.env.reset(seed=0)
+    pol.reset(obs, info)
+    ref.reset(obs, info)
+    np.testing.assert_array_equal(pol.act(obs), ref.act(obs))
+    marker = tmp_path / "pwned"
+    data = json.loads(zipfile.ZipFile(tmp_path / "relu.zip").read("data"))["policy_kwargs"]
+    for name, value in (("activation_fn", "<class 'evil.Act'>"), ("features_extractor_class", "<class 'evil.X'>")):
+        entry = {**data, **_payload(marker), ":type:": "<class 'dict'>", name: value}
+        with pytest.raises(ValueError, match=rf"policy_kwargs\['{name}'\].*trusted=True"):
+            SB3Policy.load(_rewrite_zip(tmp_path / "relu.zip", tmp_path / "evil.zip", policy_kwargs=entry))
+    assert not marker.exists()
+
+
 @pytest.mark.parametrize("sidecar,fragment", [
     ({"frame_skip": "40"}, "frame_skip must be an integer"),
     ({"gravity_compensated": "yes"}, "gravity_compensated must be True or False"),

@@ -235,7 +235,7 @@ def test_guided_imitation_smoke(tmp_path):
     from train.guided import Args, Teacher, action_label, main
     from wam_ofc_gym.wrappers import unscale_action
 
-    args = Args(n_targets=1, dagger_rounds=3, episodes_per_target=4, bc_epochs=500, critic_episodes=2,
+    args = Args(n_targets=1, dagger_rounds=3, episodes_per_target=4, bc_steps=1000, critic_episodes=2,
                 total_timesteps=0, n_envs=2, run_dir=str(tmp_path), progress_bar=False, eval_freq=10**9,
                 checkpoint_freq=0, exp_name="g")
     _, run, summary = main(args=args)

@@ -160,7 +160,7 @@ def test_guided_training_is_bitwise_deterministic(tmp_path):
 
     runs = []
     for name in ("a", "b"):
-        args = Args(n_targets=1, dagger_rounds=2, episodes_per_target=1, bc_epochs=5, critic_episodes=1,
+        args = Args(n_targets=1, dagger_rounds=2, episodes_per_target=1, bc_steps=5, critic_episodes=1,
                     total_timesteps=64, n_envs=2, run_dir=str(tmp_path), progress_bar=False, eval_freq=10**9,
                     checkpoint_freq=0, exp_name=name, workers=0)
         _, run, summary = main(args=args)

@@ -22,8 +22,11 @@ Koltun, ICML 2013):
    :func:`~wam_ofc_gym.rollout.trial_perturbations` and, in rollouts of the student, Gaussian action noise,
    so the data cover the states around the reaches. ``--augment M`` adds M labelled copies of every visited
    state with (q, q̇) moved at random: the teacher's feedback law there, so the student is shown the gains L_k
-   and not only the path (default 0, what the shipped agents were trained with). The policy's mean action is
-   fitted to the aggregated labels by mean squared error (in the agent's [-1, 1] units).
+   and not only the path (default 0). The policy's mean action is fitted to the aggregated labels by mean
+   squared error (in the agent's [-1, 1] units): ``--bc-steps`` Adam steps per round with the learning rate
+   annealed to 0, in ReLU networks (``--activation``). On the 4-DoF arm (seed 1, 64 targets) the student of five
+   rounds of 30 passes in tanh networks reached 20 held-out targets at a median cost of 445; eight rounds of
+   these fits reach them at 164 and the training targets at 1.07 times the teacher's cost.
 3. **Critic.** The value network is fitted to Monte-Carlo returns of the imitating policy under the training
    reward, so that PPO's first updates do not follow a random critic.
 4. **RL.** PPO (``ppo`` entry of hyperparams.yml, with ``--finetune-*`` overrides) fine-tunes on the
@@ -43,7 +46,7 @@ from pathlib import Path
 
 import numpy as np
 
-from train.common import TrainArgs, parse_args, train
+from train.common import TrainArgs, load_hyperparams, parse_args, train
 from wam_ofc_gym.wrappers import unscale_action
 
 
@@ -64,7 +67,7 @@ class Args(TrainArgs):
     extra, is installed, else serially; 0: serially in this process); the plans are the same either way"""
     scheduler: str | None = None
     """plan the targets on an existing Dask cluster, tcp://HOST:PORT (instead of --workers)"""
-    dagger_rounds: int = 5
+    dagger_rounds: int = 8
     """rounds of data collection (round 0: teacher rollouts; then student rollouts labelled by the teacher)"""
     episodes_per_target: int = 2
     """perturbed episodes per target and round"""
@@ -79,10 +82,14 @@ class Args(TrainArgs):
     """largest std of the joint-angle offsets of --augment, rad"""
     augment_qd_std: float = 0.3
     """largest std of the joint-speed offsets of --augment, rad/s"""
-    bc_epochs: int = 30
-    """passes over the aggregated data per round"""
+    bc_steps: int = 20000
+    """Adam minibatch steps of the imitation fit per round, over the data aggregated so far (on 64 targets'
+    first round about 500 passes, on eight rounds' data about 60)"""
     bc_lr: float = 1e-3
-    """Adam learning rate of the imitation fit"""
+    """Adam learning rate at the start of each round's imitation fit, annealed to 0 over --bc-steps (cosine)"""
+    activation: str = "relu"
+    """hidden-layer activation of the policy and value networks: "relu" (fits the teacher's reaches to about
+    half tanh's squared error) or "tanh" (SB3's default, what train/ppo.py uses)"""
     bc_batch: int = 256
     """minibatch size of the imitation and critic fits"""
     critic_episodes: int = 64
@@ -98,6 +105,9 @@ class Args(TrainArgs):
     finetune_target_kl: float = 0.01
     """PPO's target_kl for fine-tuning: stop an update's epochs once the KL divergence passes 1.5x this (0: off)"""
 
+
+#: ``--activation`` -> the ``torch.nn`` class of the hidden layers (both load with ``SB3Policy.load``'s safe loader).
+ACTIVATIONS = {"relu": "ReLU", "tanh": "Tanh"}
 
 #: With ``refine``, a teacher plan costing more than this times the median plan is solved again directly on the
 #: stiction model (:class:`Teacher`); the cheaper of the two is kept.
@@ -244,25 +254,33 @@ def teacher_where(workers: int | None, scheduler: str | None) -> dict:
     return {"workers": workers, "scheduler": None}
 
 
-def _fit(params, loss_fn, n: int, epochs: int, batch: int, lr: float, seed: int) -> float:
-    """Adam on ``loss_fn(index tensor)`` over ``epochs`` shuffled passes of ``n`` samples; final mean loss."""
+def _fit(params, loss_fn, n: int, steps: int, batch: int, lr: float, seed: int, cosine: bool = False) -> float:
+    """Adam on ``loss_fn(index tensor)``: ``steps`` minibatches of ``batch`` from shuffled passes over ``n``
+    samples, the learning rate ``lr`` constant or (``cosine``) annealed to 0; the mean loss of the last
+    ``ceil(n / batch)`` minibatches (about one pass)."""
     import torch
 
     opt = torch.optim.Adam(params, lr=lr)
+    sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, steps) if cosine else None
     gen = torch.Generator().manual_seed(seed)
-    last = float("nan")
-    for _ in range(epochs):
+    window = -(-n // batch)
+    recent: list[tuple[float, int]] = []
+    done = 0
+    while done < steps:
         perm = torch.randperm(n, generator=gen)
-        total = 0.0
         for i in range(0, n, batch):
+            if done == steps:
+                break
             idx = perm[i : i + batch]
             loss = loss_fn(idx)
             opt.zero_grad()
             loss.backward()
             opt.step()
-            total += loss.item() * len(idx)
-        last = total / n
-    return last
+            if sched is not None:
+                sched.step()
+            recent = (recent + [(loss.item(), len(idx))])[-window:]
+            done += 1
+    return sum(v * k for v, k in recent) / sum(k for _, k in recent) if recent else float("nan")
 
 
 def make_pretrain(args: Args):
@@ -304,7 +322,7 @@ def make_pretrain(args: Args):
                 mean = policy.get_distribution(O[idx]).distribution.mean
                 return ((mean - A[idx]) ** 2).mean()
 
-            loss = _fit(actor, bc_loss, len(O), args.bc_epochs, args.bc_batch, args.bc_lr, args.seed + r)
+            loss = _fit(actor, bc_loss, len(O), args.bc_steps, args.bc_batch, args.bc_lr, args.seed + r, cosine=True)
             rounds.append({"round": r, "rollout": "teacher" if r == 0 else "student", "rollout_mean_cost": round(cost, 1),
                            "samples": int(len(O)), "bc_mse": loss})
             print(json.dumps({"dagger": rounds[-1]}), flush=True)
@@ -335,7 +353,7 @@ def make_pretrain(args: Args):
             def v_loss(idx):
                 return ((policy.predict_values(Oc[idx]).squeeze(-1) - Rc[idx]) ** 2).mean()
 
-            critic = _fit(vparams, v_loss, len(Oc), 50, args.bc_batch, 1e-3, args.seed)
+            critic = _fit(vparams, v_loss, len(Oc), 50 * -(-len(Oc) // args.bc_batch), args.bc_batch, 1e-3, args.seed)
         return {"targets": targets.round(6).tolist(), "plan_time_s": round(t_plan, 1), "replanned": teacher.replanned,
                 "plan_cost_mean": round(float(np.mean(teacher.plan_costs)), 2), "dagger": rounds,
                 "critic_mse": critic}
@@ -348,13 +366,19 @@ def main(argv: list[str] | None = None, args: Args | None = None):
     from stable_baselines3 import PPO
 
     args = parse_args(Args, argv) if args is None else args
+    import torch
+
+    if args.activation not in ACTIVATIONS:
+        raise ValueError(f"activation must be one of {list(ACTIVATIONS)}, got {args.activation!r}")
     # ALGO LOGIC: PPO from hyperparams.yml, with the fine-tuning overrides
+    policy_kwargs = load_hyperparams(args.hyperparams, args.env_id, "ppo").get("algo", {}).get("policy_kwargs", {})
+    policy_kwargs = {**policy_kwargs, "activation_fn": getattr(torch.nn, ACTIVATIONS[args.activation])}
     lr = args.finetune_lr
     if args.finetune_lr_final is not None:
         from stable_baselines3.common.utils import LinearSchedule
 
         lr = LinearSchedule(args.finetune_lr, args.finetune_lr_final, 1.0)  # over the whole total_timesteps
-    override = {"learning_rate": lr, "clip_range": args.finetune_clip}
+    override = {"learning_rate": lr, "clip_range": args.finetune_clip, "policy_kwargs": policy_kwargs}
     if args.finetune_target_kl > 0:
         override["target_kl"] = args.finetune_target_kl
     return train(args, "ppo", PPO, override, pretrain=make_pretrain(args))

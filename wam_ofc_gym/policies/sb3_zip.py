@@ -14,9 +14,13 @@ pickled one through ``custom_objects`` (SB3 then does not deserialize that entry
   (buffers of the last rollout, episode statistics, replay-buffer classes) ``None``;
 * ``buffer_size`` / ``n_steps`` 1, so that a file cannot make the loader allocate a huge buffer.
 
-None of the replaced entries is used to act (``predict``). A zip whose pickled ``policy_kwargs`` (e.g. an
-activation-function class) would be needed to rebuild the network cannot be loaded this way: it needs
-``trusted=True``. Every problem is a ``ValueError``.
+* ``policy_kwargs`` that hold a class (SB3 pickles the whole dict then): rebuilt from the readable dump
+  beside the pickle when every entry is plain JSON except an ``activation_fn`` named in
+  :data:`SAFE_ACTIVATIONS` (torch's own ``ReLU``, ``Tanh``, ...), which is then taken from ``torch.nn``.
+
+Of the replaced entries only the policy class, the spaces and ``policy_kwargs`` are used to act
+(``predict``). A zip whose ``policy_kwargs`` hold any other object (a custom class, a features extractor)
+cannot be loaded this way: it needs ``trusted=True``. Every problem is a ``ValueError``.
 """
 
 from __future__ import annotations
@@ -31,6 +35,9 @@ import numpy as np
 MAX_DATA_BYTES = 16 << 20
 
 _SERIALIZED = ":serialized:"
+
+#: Activation classes a pickled ``policy_kwargs`` may name and :func:`safe_load` rebuilds (from ``torch.nn``).
+SAFE_ACTIVATIONS = ("ReLU", "Tanh", "ELU", "LeakyReLU", "SiLU", "GELU", "Softplus")
 
 
 def is_serialized(item) -> bool:
@@ -77,6 +84,30 @@ def _dumped_class(item) -> tuple[str | None, str | None]:
     return module, (m.group(1) if m else None)
 
 
+def _policy_kwargs(item: dict, path) -> dict:
+    """``policy_kwargs`` rebuilt from SB3's readable dump beside its pickle: plain JSON entries as they are, an
+    ``activation_fn`` named in :data:`SAFE_ACTIVATIONS` from ``torch.nn``; ``ValueError`` for anything else."""
+    import torch
+
+    if item.get(":type:") != "<class 'dict'>":
+        raise ValueError(f"{str(path)!r} stores policy_kwargs of {item.get(':type:')!r}, not a dict: use trusted=True "
+                         "(--trust-agent) only for a file you trust")
+    out = {}
+    for name, value in item.items():
+        if name in (":type:", _SERIALIZED):
+            continue
+        m = re.fullmatch(r"<class 'torch\.nn\.modules\.activation\.(\w+)'>", value) if isinstance(value, str) else None
+        if name == "activation_fn" and m and m.group(1) in SAFE_ACTIVATIONS:
+            out[name] = getattr(torch.nn, m.group(1))
+        elif isinstance(value, str):  # the dump of an object that is not plain JSON (no policy keyword is a string)
+            raise ValueError(f"{str(path)!r} stores policy_kwargs[{name!r}] = {value!r}, which this loader does not "
+                             f"rebuild (activation_fn may be torch.nn's {', '.join(SAFE_ACTIVATIONS)}): use trusted=True "
+                             "(--trust-agent) only for a file you trust")
+        else:
+            out[name] = value
+    return out
+
+
 def _parse_bounds(text, shape: tuple) -> np.ndarray:
     tokens = str(text).strip().strip("[]").split()
     arr = np.array([float(t) for t in tokens], dtype=float)
@@ -120,8 +151,7 @@ def custom_objects(data: dict, algo_cls, path) -> dict:
         elif key in ("observation_space", "action_space"):
             out[key] = _box(item, key, path)
         elif key == "policy_kwargs":
-            raise ValueError(f"{str(path)!r} stores pickled policy_kwargs (e.g. an activation-function class), needed to "
-                             "rebuild the network: use trusted=True (--trust-agent) only for a file you trust")
+            out[key] = _policy_kwargs(item, path)
         elif key in ("lr_schedule", "clip_range"):
             out[key] = FloatSchedule(0.0) if key == "lr_schedule" else 0.2
         elif key == "learning_rate":
