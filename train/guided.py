@@ -24,9 +24,9 @@ Koltun, ICML 2013):
    state with (q, q̇) moved at random: the teacher's feedback law there, so the student is shown the gains L_k
    and not only the path (default 0). The policy's mean action is fitted to the aggregated labels by mean
    squared error (in the agent's [-1, 1] units): ``--bc-steps`` Adam steps per round with the learning rate
-   annealed to 0, in ReLU networks (``--activation``). On the 4-DoF arm (seed 1, 64 targets) the student of five
-   rounds of 30 passes in tanh networks reached 20 held-out targets at a median cost of 445; eight rounds of
-   these fits reach them at 164 and the training targets at 1.07 times the teacher's cost.
+   annealed to 0, in ReLU networks (``--activation``). On the 4-DoF arm (seed 1, 64 targets) the imitation of the
+   earlier recipe (tanh networks, 30 passes per round, 5 rounds) reached train.select's 20 held-out targets at
+   a mean / median cost of 1537 / 445; the current one reaches them at 896 / 247.
 3. **Critic.** The value network is fitted to Monte-Carlo returns of the imitating policy under the training
    reward, so that PPO's first updates do not follow a random critic.
 4. **RL.** PPO (``ppo`` entry of hyperparams.yml, with ``--finetune-*`` overrides) fine-tunes on the
