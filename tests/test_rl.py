@@ -228,6 +228,16 @@ def test_mismatched_model_raises(trained, tmp_path):
         SB3Policy.load(tmp_path / "missing.zip")
 
 
+def test_guided_rejects_an_unknown_activation(tmp_path):
+    """--activation outside train.guided.ACTIVATIONS is a ValueError naming the argument, before any run
+    directory or plan is made."""
+    from train.guided import main
+
+    with pytest.raises(ValueError, match=r"activation must be one of \['relu', 'tanh'\], got 'sigmoid'"):
+        main(["--activation", "sigmoid", "--run-dir", str(tmp_path)])
+    assert list(tmp_path.iterdir()) == []
+
+
 def test_guided_imitation_smoke(tmp_path):
     """train/guided.py: one ILQG-planned target, DAgger, critic fit; no PPO steps. The imitating agent ends
     far closer to the target than holding still, its file loads as a policy, and the action map inverts."""
