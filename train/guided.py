@@ -41,6 +41,7 @@ from __future__ import annotations
 
 import json
 import time
+from collections import deque
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -263,8 +264,7 @@ def _fit(params, loss_fn, n: int, steps: int, batch: int, lr: float, seed: int, 
     opt = torch.optim.Adam(params, lr=lr)
     sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, steps) if cosine else None
     gen = torch.Generator().manual_seed(seed)
-    window = -(-n // batch)
-    recent: list[tuple[float, int]] = []
+    recent: deque[tuple[float, int]] = deque(maxlen=-(-n // batch))  # (loss, minibatch size) of the last pass
     done = 0
     while done < steps:
         perm = torch.randperm(n, generator=gen)
@@ -278,7 +278,7 @@ def _fit(params, loss_fn, n: int, steps: int, batch: int, lr: float, seed: int, 
             opt.step()
             if sched is not None:
                 sched.step()
-            recent = (recent + [(loss.item(), len(idx))])[-window:]
+            recent.append((loss.item(), len(idx)))
             done += 1
     return sum(v * k for v, k in recent) / sum(k for _, k in recent) if recent else float("nan")
 
