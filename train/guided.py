@@ -24,9 +24,8 @@ Koltun, ICML 2013):
    state with (q, q̇) moved at random: the teacher's feedback law there, so the student is shown the gains L_k
    and not only the path (default 0). The policy's mean action is fitted to the aggregated labels by mean
    squared error (in the agent's [-1, 1] units): ``--bc-steps`` Adam steps per round with the learning rate
-   annealed to 0, in ReLU networks (``--activation``). On the 4-DoF arm (seed 1, 64 targets) the imitation of the
-   earlier recipe (tanh networks, 30 passes per round, 5 rounds) reached train.select's 20 held-out targets at
-   a mean / median cost of 1537 / 445; the current one reaches them at 896 / 247.
+   annealed to 0, in ReLU networks (``--activation``). (The earlier recipe, tanh networks and 30 passes per round,
+   imitated the teacher worse: ``python -m train.select RUN`` prints the imitation's held-out cost.)
 3. **Critic.** The value network is fitted to Monte-Carlo returns of the imitating policy under the training
    reward, so that PPO's first updates do not follow a random critic.
 4. **RL.** PPO (``ppo`` entry of hyperparams.yml, with ``--finetune-*`` overrides) fine-tunes on the
@@ -89,8 +88,8 @@ class Args(TrainArgs):
     bc_lr: float = 1e-3
     """Adam learning rate at the start of each round's imitation fit, annealed to 0 over --bc-steps (cosine)"""
     activation: str = "relu"
-    """hidden-layer activation of the policy and value networks: "relu" (fits the teacher's reaches to about
-    half tanh's squared error) or "tanh" (SB3's default, what train/ppo.py uses)"""
+    """hidden-layer activation of the policy and value networks: "relu" (fits the teacher's reaches more
+    closely than tanh) or "tanh" (SB3's default, what train/ppo.py uses)"""
     bc_batch: int = 256
     """minibatch size of the imitation and critic fits"""
     critic_episodes: int = 64
