@@ -334,3 +334,31 @@ def test_select_by_validation_targets(trained, tmp_path):
     np.testing.assert_array_equal(validation_targets(3, 7), validation_targets(3, 7))
     with pytest.raises(ValueError, match="n_targets"):
         validation_targets(0, 0)
+    saved = json.loads((work / "selection.json").read_text())
+    assert saved["validation_trials"] == 3 and len(saved["candidates"]) == 3
+
+
+def test_select_scores_noisy_trials_with_fixed_seeds(trained):
+    """train.select's validation episodes: ``--trials`` seeded noisy episodes per held-out target, the same for
+    every candidate; a noisy trial differs from the noise-free episode and repeats exactly with its seed."""
+    from train.select import validation_episodes, validation_targets
+    from wam_ofc_gym.rollout import trial_perturbations
+
+    eps = validation_episodes(4, 3, 123)
+    assert len(eps) == 12 and len({s for _, s in eps}) == 12
+    for i in range(4):  # three trials per target, targets in validation_targets' order
+        np.testing.assert_array_equal(eps[3 * i][0], validation_targets(4, 123)[i])
+        assert all(np.array_equal(eps[3 * i][0], eps[3 * i + j][0]) for j in (1, 2))
+    assert [s for _, s in validation_episodes(4, 3, 123)] == [s for _, s in eps]
+    assert [s for _, s in validation_episodes(2, 0, 123)] == [0, 0]
+    with pytest.raises(ValueError, match="trials"):
+        validation_episodes(4, -1, 123)
+    run, _ = trained
+    policy = SB3Policy.load(run / "agent.zip")
+    env = policy.make_env()
+    target, seed = eps[0]
+    noise = trial_perturbations(4)
+    noisy = run_episode(env, policy, target, seed, noise)
+    assert run_episode(env, policy, target, seed, noise) == noisy
+    assert noisy["total_cost"] != run_episode(env, policy, target, seed)["total_cost"]
+

@@ -34,10 +34,13 @@ class GravityHold:
         return self.env.unwrapped.gravity_compensation()
 
 
-def run_episode(env, policy, target: str, seed: int = 0) -> dict:
-    """One episode to ``target``; returns the last step's metrics (target_error_mm, energy_abs, total_cost)
-    and ``cost_terms``: the total cost split by term (the env's ``reward_*`` info, summed and negated)."""
-    obs, info = env.reset(seed=seed, options={"target": target})
+def run_episode(env, policy, target, seed: int = 0, perturbations=None) -> dict:
+    """One episode to ``target`` (a paper target name or a (3,) position, m); returns the last step's metrics
+    (target_error_mm, energy_abs, total_cost) and ``cost_terms``: the total cost split by term (the env's
+    ``reward_*`` info, summed and negated). ``perturbations`` (e.g. :func:`~wam_ofc_gym.rollout.trial_perturbations`)
+    makes it a noisy trial drawn from the env's generator seeded with ``seed``; ``None``: noise-free."""
+    options = {"target": target} if perturbations is None else {"target": target, "perturbations": perturbations}
+    obs, info = env.reset(seed=seed, options=options)
     policy.reset(obs, info)
     terminated = truncated = False
     ret = 0.0

@@ -80,7 +80,7 @@ def training_record(run: Path, name: str, zip_bytes: bytes) -> dict:
         "name": name, "env_id": summary["env_id"], "algo": summary["algo"], "command": args.get("command"),
         "seed": args["args"]["seed"], "run": run.name,
         "selected": sel["selected"], "selected_decisions": decisions,
-        "validation": {"targets": sel["validation_targets"], "seed": sel["seed"],
+        "validation": {"targets": sel["validation_targets"], "trials": sel.get("validation_trials", 0), "seed": sel["seed"],
                        "mean_cost": chosen["validation_mean_cost"], "max_cost": chosen.get("validation_max_cost"),
                        "curve": curve},
         "paper_targets_curve": paper_curve,
