@@ -61,7 +61,7 @@ def load_agent_records(agent_dir: str | Path) -> list[dict]:
 def agents_table(records: list[dict]) -> str:
     """How each shipped agent was trained: command, seed, decisions (selected / trained), the mean cost on the
     held-out validation targets of the imitation-only agent, the selected one and the last candidate (does
-    fine-tuning keep its gains?), wall times and decisions/s on this machine, the 1-minute load at the end of
+    fine-tuning keep its gains?) with the episodes they were scored on (``train.select --trials``), wall times and decisions/s on this machine, the 1-minute load at the end of
     training, the file size."""
     out = ["| agent | env | command | seed | selected at / trained decisions | validation v*: imitation / selected / "
            "last | imitation (of which planning) | PPO wall time | decisions/s | 1-min load | file |",
@@ -71,11 +71,13 @@ def agents_table(records: list[dict]) -> str:
         plan = r.get("plan_time_s")
         pre_s = "-" if pre is None else f"{pre / 60:.1f} min" + ("" if plan is None else f" ({plan / 60:.1f} min)")
         curve = r["validation"]["curve"]
+        n, trials = r["validation"]["targets"], r["validation"].get("trials", 0)
+        episodes = f"{n} targets x {trials} noisy trials" if trials else f"{n} targets, noise-free"
         trained = f"{r['decisions'] / 1e3:.0f}k" + (f" (stopped; planned {r['planned_decisions'] / 1e3:.0f}k)"
                                                     if r.get("stopped_early") else "")
         out.append(f"| `{r['name']}` | {r['env_id']} | `{r['command']}` | {r['seed']} | "
                    f"{r['selected_decisions'] / 1e3:.0f}k / {trained} | {curve[0][1]:.0f} / "
-                   f"{r['validation']['mean_cost']:.0f} / {curve[-1][1]:.0f} | {pre_s} | "
+                   f"{r['validation']['mean_cost']:.0f} / {curve[-1][1]:.0f} ({episodes}) | {pre_s} | "
                    f"{r['ppo_wall_time_s'] / 60:.1f} min | {r['decisions_per_s']:.0f} | "
                    f"{r['loadavg_1min'] if r.get('loadavg_1min') is not None else '-'} | {r['bytes'] / 1e6:.2f} MB |")
     return "\n".join(out)
