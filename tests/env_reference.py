@@ -1,9 +1,16 @@
-"""The env's reference numbers: a digest of every observation, reward, flag and info value on fixed action
-sequences (issue 10: a faster step must give the same numbers, bit for bit).
+"""The env's reference numbers on fixed action sequences: a digest of every observation, reward, flag and info
+value, and the numbers themselves at a few points (the totals, the summed rewards and the final observations).
 
-``python tests/env_reference.py`` rewrites ``tests/data/env_reference.json`` from the current implementation;
-``tests/test_env_reference.py`` recomputes the digests and compares. Only regenerate when a change of the
-numbers is intended (the committed reference results depend on them).
+Two checks use them (issue 10: a faster step must not change the numbers):
+
+* on one machine, the compiled step and the Python step give the same digest, bit for bit
+  (``tests/test_native_step.py``);
+* on any machine, the numbers agree with the stored ones to ``RTOL`` (``tests/test_env_reference.py``). They
+  do not agree bit for bit across CPUs: numpy and MuJoCo take other SIMD code paths on AVX2 than on
+  AVX-512, and the last bits of a sum differ (measured: 2e-16 relative on the episode totals).
+
+``python tests/env_reference.py`` rewrites ``tests/data/env_reference.json`` from the current implementation.
+Only regenerate when a change of the numbers is intended (the committed reference results depend on them).
 """
 
 from __future__ import annotations
@@ -18,6 +25,10 @@ import numpy as np
 import wam_ofc_gym  # noqa: F401  (registers the ids)
 
 PATH = Path(__file__).parent / "data" / "env_reference.json"
+
+#: Relative tolerance of the stored numbers across machines (the CPU-dependent last bits are ~1e-16; a change
+#: of the physics, the cost or the observation is far larger).
+RTOL = 1e-9
 
 _PERT = {"torque_noise_std": 0.3, "control_noise_std": 0.05, "qpos_noise_std": 0.002, "qvel_noise_std": 0.01,
          "force_pulses": ({"body": "link3", "force": (0.0, 5.0, -20.0), "start": 0.05, "duration": 0.05},),
@@ -60,21 +71,24 @@ def _actions(env, rng: np.random.Generator, n: int) -> np.ndarray:
 
 
 def run_case(name: str) -> dict:
-    """Digest (sha256 hex) of the case's two episodes, its step count and the final totals (float hex)."""
+    """The case's two episodes: ``digest`` (sha256 hex of every number), ``steps``, and per episode
+    ``total_cost`` (float hex, the cost's units), ``reward_sum`` and ``final_obs`` (the last observation)."""
     env_id, kwargs, options, seed = CASES[name]
     env = gym.make(env_id, **kwargs)
     rng = np.random.default_rng(100 + seed)
     h = hashlib.sha256()
-    steps, totals = 0, []
+    steps, totals, reward_sums, finals = 0, [], [], []
     for ep, opt in enumerate(options):
         obs, info = env.reset(seed=seed + 10 * ep, options=opt)
         h.update(_encode(obs))
         for key in sorted(info):
             h.update(key.encode() + _encode(info[key]))
         acts = _actions(env, rng, env.unwrapped.horizon // env.unwrapped.frame_skip)
+        reward_sum = 0.0
         for a in acts:
             obs, r, term, trunc, info = env.step(a)
             steps += 1
+            reward_sum += float(r)
             for v in (obs, r, term, trunc):
                 h.update(_encode(v))
             for key in sorted(info):
@@ -82,8 +96,30 @@ def run_case(name: str) -> dict:
             if term:
                 totals.append(float(info["total_cost"]).hex())
                 break
+        reward_sums.append(reward_sum)
+        finals.append([float(v) for v in obs])
     env.close()
-    return {"digest": h.hexdigest(), "steps": steps, "total_cost": totals}
+    return {"digest": h.hexdigest(), "steps": steps, "total_cost": totals, "reward_sum": reward_sums,
+            "final_obs": finals}
+
+
+def differences(got: dict, want: dict, rtol: float = RTOL) -> list[str]:
+    """The numbers of ``got`` (a :func:`run_case` result) that differ from ``want`` (the stored one) by more
+    than ``rtol`` relative to their scale (the largest magnitude of that quantity, at least 1)."""
+    out = [] if got["steps"] == want["steps"] else [f"steps {got['steps']} != {want['steps']}"]
+    pairs = {"total_cost": ([float.fromhex(x) for x in got["total_cost"]], [float.fromhex(x) for x in want["total_cost"]]),
+             "reward_sum": (got["reward_sum"], want["reward_sum"]),
+             "final_obs": (np.ravel(got["final_obs"]), np.ravel(want["final_obs"]))}
+    for key, (a, b) in pairs.items():
+        a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
+        if a.shape != b.shape:
+            out.append(f"{key}: shape {a.shape} != {b.shape}")
+            continue
+        scale = max(1.0, float(np.max(np.abs(b)))) if b.size else 1.0
+        err = float(np.max(np.abs(a - b))) / scale if a.size else 0.0
+        if not (np.all(np.isfinite(a)) and err <= rtol):
+            out.append(f"{key}: relative difference {err:.3g} > {rtol:g}")
+    return out
 
 
 if __name__ == "__main__":

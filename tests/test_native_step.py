@@ -1,5 +1,6 @@
-"""The compiled env step (envs/native_step.py, csrc/envstep.c) and the Python step both give the stored
-reference numbers (tests/data/env_reference.json), and the compiled one is really taken where it applies."""
+"""The compiled env step (envs/native_step.py, csrc/envstep.c) gives the Python step's numbers bit for bit on
+the reference cases, both agree with the stored reference (tests/data/env_reference.json), and the compiled one
+is really taken where it applies."""
 
 import json
 
@@ -8,7 +9,7 @@ import numpy as np
 import pytest
 
 import wam_ofc_gym  # noqa: F401  (registers the ids)
-from env_reference import CASES, PATH, run_case
+from env_reference import CASES, PATH, differences, run_case
 from wam_ofc_gym.envs import native_step
 
 REFERENCE = json.loads(PATH.read_text())
@@ -18,7 +19,11 @@ needs_native = pytest.mark.skipif(not native_step.available(), reason="native li
 @pytest.mark.parametrize("name", sorted(CASES))
 def test_python_step_matches_reference(name, monkeypatch):
     monkeypatch.setattr(native_step, "ENABLED", False)
-    assert run_case(name)["digest"] == REFERENCE[name]["digest"]
+    python = run_case(name)
+    assert differences(python, REFERENCE[name]) == []
+    if native_step.available():  # the same digest of every observation, reward, flag and info value
+        monkeypatch.setattr(native_step, "ENABLED", True)
+        assert run_case(name)["digest"] == python["digest"], f"{name}: compiled and Python steps differ"
 
 
 @needs_native

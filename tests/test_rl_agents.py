@@ -136,8 +136,10 @@ def test_shipped_agent_reproduces_its_table_row(agent):
     res = run_trials(env, SB3Policy.load(agent, env), n_trials=ref["meta"]["n_trials"], seed=ref["meta"]["seed"],
                      options={"target": "center"})
     got, want = res.aggregate(), ref["tasks"][key]["center"][name]
+    # bit for bit on the machine that wrote the table; another CPU's SIMD code paths (numpy, MuJoCo, torch) move
+    # the last bits, which the 7-DoF agent's unstable reaches amplify to ~3e-6 relative
     for metric in ("total_cost", "target_error_mm", "energy_abs", "final_speed"):
-        np.testing.assert_allclose(got[metric]["mean"], want[metric]["mean"], rtol=1e-6, err_msg=metric)
+        np.testing.assert_allclose(got[metric]["mean"], want[metric]["mean"], rtol=1e-4, err_msg=metric)
     env.close()
 
 

@@ -4,7 +4,9 @@ Two kinds of numbers are compared between a run's ``results.json`` and the commi
 (``reference/results.json``), over the tasks and targets both hold:
 
 * the plans (``plans``: planned cost, planned error): deterministic, so they must agree to ``plan_rtol``
-  whatever the number of trials;
+  whatever the number of trials (bit for bit on one machine; on another CPU numpy and MuJoCo take other SIMD
+  code paths, and the solver's last iterations move the planned error by up to ~1e-5 relative: 0.790321 mm
+  against 0.790328 mm on wam4/center, AVX2 against the reference's AVX-512 machine);
 * the executed metrics of every controller (``tasks``: mean over trials): a run with other trials (e.g.
   ``--quick``'s 3 of the reference's 10, the same first seeds) differs by sampling, so a mean counts as
   different when it lies more than ``k_std`` reference standard deviations (plus ``abs_tol``) away.
@@ -61,7 +63,7 @@ def load_results(path) -> dict:
     return res
 
 
-def compare_results(run: dict, reference: dict, *, plan_rtol: float = 1e-6, k_std: float = 4.0,
+def compare_results(run: dict, reference: dict, *, plan_rtol: float = 1e-4, k_std: float = 4.0,
                     abs_tol: float = 1e-6) -> tuple[list[Difference], int]:
     """Compare ``run`` with ``reference`` (two results dicts, see the module docstring).
 
