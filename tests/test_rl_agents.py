@@ -164,12 +164,27 @@ def test_guided_training_is_bitwise_deterministic(tmp_path):
     for name in ("a", "b"):
         args = Args(n_targets=1, dagger_rounds=2, episodes_per_target=1, bc_steps=5, critic_episodes=1,
                     total_timesteps=64, n_envs=2, run_dir=str(tmp_path), progress_bar=False, eval_freq=10**9,
-                    checkpoint_freq=0, exp_name=name, workers=0)
+                    checkpoint_freq=0, exp_name=name, workers=0, finetune_lr_final=None)  # constant lr: PPO moves
         _, run, summary = main(args=args)
         assert summary["decisions"] > 0
         runs.append(run)
-    for file in ("agent_bc.zip", "agent.zip"):
-        wa, wb = weights(runs[0] / file), weights(runs[1] / file)
-        assert wa.keys() == wb.keys()
-        for k in wa:
-            assert torch.equal(wa[k], wb[k]), (file, k)
+    # --init-from: PPO from run a's finished imitation gives run a's fine-tuning, bit for bit
+    args = Args(total_timesteps=64, n_envs=2, run_dir=str(tmp_path), progress_bar=False, eval_freq=10**9,
+                checkpoint_freq=0, exp_name="c", init_from=str(runs[0]), finetune_lr_final=None)
+    _, run_c, summary = main(args=args)
+    assert summary["pretrain"]["init_from"] == str(runs[0] / "agent_init.zip")
+    assert summary["pretrain"]["dagger"] == json.loads((runs[0] / "pretrain.json").read_text())["dagger"]
+    for file in ("agent_bc.zip", "agent_init.zip", "agent.zip"):
+        for other in (runs[1], run_c):
+            wa, wb = weights(runs[0] / file), weights(other / file)
+            assert wa.keys() == wb.keys()
+            for k in wa:
+                assert torch.equal(wa[k], wb[k]), (file, other.name, k)
+    before = weights(runs[0] / "agent_init.zip")
+    after = weights(runs[0] / "agent.zip")
+    assert any(not torch.equal(before[k], after[k]) for k in before), "PPO changed no weight"
+    with pytest.raises(ValueError, match="init_from"):
+        main(args=Args(total_timesteps=64, run_dir=str(tmp_path), exp_name="d", init_from=str(tmp_path / "none")))
+    with pytest.raises(ValueError, match="other env settings"):
+        main(args=Args(total_timesteps=64, n_envs=2, run_dir=str(tmp_path), progress_bar=False, exp_name="e",
+                       init_from=str(runs[0]), torque_limit=9.0))

@@ -32,8 +32,9 @@ Koltun, ICML 2013):
    training reward: -(the paper's cost) with the exact potential shaping, scaled. ``--total-timesteps 0``
    stops after imitation.
 
-The imitation-only agent is saved as ``<run>/agent_bc.zip`` (same sidecar); ``<run>/agent.zip`` is the fine-tuned
-one. Evaluate either with ``python -m train.evaluate <run>/agent.zip``.
+The imitation-only agent is saved as ``<run>/agent_bc.zip`` (same sidecar), PPO's starting point (the imitation
+with the fitted critic) as ``<run>/agent_init.zip`` and ``<run>/agent.zip`` is the fine-tuned one. Evaluate any
+with ``python -m train.evaluate <run>/agent.zip``. ``--init-from RUN`` fine-tunes from RUN's ``agent_init.zip``.
 """
 
 from __future__ import annotations
@@ -104,6 +105,11 @@ class Args(TrainArgs):
     """PPO clip range for fine-tuning"""
     finetune_target_kl: float = 0.01
     """PPO's target_kl for fine-tuning: stop an update's epochs once the KL divergence passes 1.5x this (0: off)"""
+    init_from: str | None = None
+    """start the fine-tuning from another run's finished imitation (its run directory or ``agent_init.zip``:
+    the imitating policy, log std and fitted critic), skipping the teacher, DAgger and the critic fit; with the
+    same seed and env settings PPO then gives that run's own fine-tuning bit for bit, so fine-tuning settings
+    can be compared from one imitation"""
 
 
 #: ``--activation`` -> the ``torch.nn`` class of the hidden layers (both load with ``SB3Policy.load``'s safe loader).
@@ -285,6 +291,8 @@ def _fit(params, loss_fn, n: int, steps: int, batch: int, lr: float, seed: int, 
 def make_pretrain(args: Args):
     """The ``pretrain`` hook of :func:`train.common.train`: teacher, DAgger, critic fit; returns its stats."""
 
+    if args.init_from is not None:
+        return _pretrain_from(Path(args.init_from))
     where = teacher_where(args.workers, args.scheduler)  # checked before any training
 
     def pretrain(model, spec, run: Path) -> dict:
@@ -353,9 +361,41 @@ def make_pretrain(args: Args):
                 return ((policy.predict_values(Oc[idx]).squeeze(-1) - Rc[idx]) ** 2).mean()
 
             critic = _fit(vparams, v_loss, len(Oc), 50 * -(-len(Oc) // args.bc_batch), args.bc_batch, 1e-3, args.seed)
+        model.save(run / "agent_init.zip")  # PPO's starting point (--init-from)
+        spec.save(run / "agent_init.zip")
         return {"targets": targets.round(6).tolist(), "plan_time_s": round(t_plan, 1), "replanned": teacher.replanned,
                 "plan_cost_mean": round(float(np.mean(teacher.plan_costs)), 2), "dagger": rounds,
                 "critic_mse": critic}
+
+    return pretrain
+
+
+def _pretrain_from(source: Path):
+    """The ``pretrain`` hook of ``--init-from``: load ``agent_init.zip`` of a finished imitation (a run directory
+    or the file) into the model, after checking that its env settings are this run's; its imitation record and
+    ``agent_bc.zip`` are copied into the new run (so ``train.select`` and ``train.ship`` see the imitation)."""
+    import shutil
+
+    from wam_ofc_gym.wrappers import RLEnvSpec
+
+    path = source / "agent_init.zip" if source.is_dir() else source
+    if not path.is_file():
+        raise ValueError(f"init_from must be a guided run directory holding agent_init.zip, or that file; "
+                         f"{str(source)!r} is neither")
+    src_spec = RLEnvSpec.load(path)
+
+    def pretrain(model, spec, run: Path) -> dict:
+        if src_spec != spec:
+            raise ValueError(f"init_from {str(path)!r} was trained on other env settings: {src_spec} "
+                             f"against this run's {spec}")
+        model.set_parameters(str(path), exact_match=True, device="cpu")  # weights only, no unpickling
+        record = path.parent / "pretrain.json"
+        pre = json.loads(record.read_text()) if record.is_file() else {}
+        for name in ("agent_bc.zip", "agent_init.zip"):
+            if (path.parent / name).is_file() and (path.parent / name).resolve() != (run / name).resolve():
+                shutil.copyfile(path.parent / name, run / name)
+                spec.save(run / name)
+        return {**pre, "init_from": str(path)}
 
     return pretrain
 
