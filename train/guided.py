@@ -105,6 +105,8 @@ class Args(TrainArgs):
     """PPO clip range for fine-tuning"""
     finetune_target_kl: float = 0.01
     """PPO's target_kl for fine-tuning: stop an update's epochs once the KL divergence passes 1.5x this (0: off)"""
+    finetune_kl_coef: float = 0.0
+    """weight β of the penalty β·KL(π ‖ π_imitation) in PPO's loss, nats per state (train/anchor.py; 0: plain PPO)"""
     init_from: str | None = None
     """start the fine-tuning from another run's finished imitation (its run directory or ``agent_init.zip``:
     the imitating policy, log std and fitted critic), skipping the teacher, DAgger and the critic fit; with the
@@ -420,7 +422,19 @@ def main(argv: list[str] | None = None, args: Args | None = None):
     override = {"learning_rate": lr, "clip_range": args.finetune_clip, "policy_kwargs": policy_kwargs}
     if args.finetune_target_kl > 0:
         override["target_kl"] = args.finetune_target_kl
-    return train(args, "ppo", PPO, override, pretrain=make_pretrain(args))
+    pretrain = make_pretrain(args)
+    if args.finetune_kl_coef != 0:  # PPO with a KL penalty toward the imitation, frozen once it is done
+        from train.anchor import AnchoredPPO
+
+        imitate = pretrain
+
+        def pretrain(model, spec, run):
+            out = imitate(model, spec, run)
+            model.set_reference()
+            return out
+
+        return train(args, "ppo", AnchoredPPO, {**override, "kl_coef": args.finetune_kl_coef}, pretrain=pretrain)
+    return train(args, "ppo", PPO, override, pretrain=pretrain)
 
 
 if __name__ == "__main__":

@@ -1,0 +1,67 @@
+"""train/anchor.py: PPO with a KL penalty toward a frozen reference policy."""
+
+import zipfile
+
+import numpy as np
+import pytest
+
+pytest.importorskip("stable_baselines3")
+import torch  # noqa: E402
+
+from train.anchor import AnchoredPPO  # noqa: E402
+
+
+def _model(kl_coef, **kw):
+    return AnchoredPPO("MlpPolicy", "Pendulum-v1", n_steps=128, batch_size=64, n_epochs=4, learning_rate=3e-3,
+                       seed=0, device="cpu", kl_coef=kl_coef, **kw)
+
+
+def _kl_to_reference(model, obs):
+    with torch.no_grad():
+        t = torch.as_tensor(obs, dtype=torch.float32)
+        d, d0 = model.policy.get_distribution(t).distribution, model.reference.get_distribution(t).distribution
+        return float(torch.distributions.kl_divergence(d, d0).sum(-1).mean())
+
+
+def test_the_penalty_holds_the_policy_near_the_reference(tmp_path):
+    obs = np.random.default_rng(0).uniform(-1, 1, size=(256, 3))
+    kl = {}
+    for beta in (0.0, 30.0):
+        torch.manual_seed(0)
+        model = _model(beta)
+        model.set_reference()
+        assert _kl_to_reference(model, obs) == 0.0
+        model.learn(1024)
+        kl[beta] = _kl_to_reference(model, obs)
+        assert model.policy.evaluate_actions.__func__ is type(model.policy).evaluate_actions  # restored
+        assert model.ent_coef == 0.0
+        if beta:
+            logged = model.logger.name_to_value  # the last update's values
+            assert logged["train/kl_to_reference"] > 0
+            assert logged["train/entropy_loss"] == pytest.approx(beta * logged["train/kl_to_reference"], rel=1e-5)
+    assert kl[0.0] > 0 and kl[30.0] < 0.3 * kl[0.0], kl
+    model.save(tmp_path / "a.zip")  # a plain PPO file: no reference policy inside
+    with zipfile.ZipFile(tmp_path / "a.zip") as z:
+        assert "reference" not in z.read("data").decode()
+
+
+def test_zero_coefficient_is_plain_ppo():
+    from stable_baselines3 import PPO
+
+    out = []
+    for cls, kw in ((PPO, {}), (AnchoredPPO, {"kl_coef": 0.0})):
+        model = cls("MlpPolicy", "Pendulum-v1", n_steps=128, batch_size=64, n_epochs=2, seed=0, device="cpu", **kw)
+        if kw:
+            model.set_reference()
+        model.learn(256)
+        out.append(torch.nn.utils.parameters_to_vector(model.policy.parameters()).detach())
+    assert torch.equal(out[0], out[1])
+
+
+def test_bad_coefficients_are_refused():
+    with pytest.raises(ValueError, match="kl_coef must be"):
+        _model(-1.0)
+    with pytest.raises(ValueError, match="kl_coef must be"):
+        _model(float("nan"))
+    with pytest.raises(ValueError, match="ent_coef must be 0"):
+        _model(1.0, ent_coef=0.01)
