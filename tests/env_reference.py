@@ -6,8 +6,8 @@ Two checks use them (issue 10: a faster step must not change the numbers):
 * on one machine, the compiled step and the Python step give the same digest, bit for bit
   (``tests/test_native_step.py``);
 * on any machine, the numbers agree with the stored ones to ``RTOL`` (``tests/test_env_reference.py``). They
-  do not agree bit for bit across CPUs: numpy and MuJoCo take other SIMD code paths on AVX2 than on
-  AVX-512, and the last bits of a sum differ (measured: 2e-16 relative on the episode totals).
+  do not agree bit for bit across CPUs: numpy and MuJoCo take CPU-dependent SIMD code paths, and the last
+  bits of a sum differ (measured on an AVX2 CPU against the recording machine: 2e-16 relative on the totals).
 
 ``python tests/env_reference.py`` rewrites ``tests/data/env_reference.json`` from the current implementation.
 Only regenerate when a change of the numbers is intended (the committed reference results depend on them).

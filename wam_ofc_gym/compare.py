@@ -6,7 +6,7 @@ Two kinds of numbers are compared between a run's ``results.json`` and the commi
 * the plans (``plans``: planned cost, planned error): deterministic, so they must agree to ``plan_rtol``
   whatever the number of trials (bit for bit on one machine; on another CPU numpy and MuJoCo take other SIMD
   code paths, and the solver's last iterations move the planned error by up to ~1e-5 relative: 0.790321 mm
-  against 0.790328 mm on wam4/center, AVX2 against the reference's AVX-512 machine);
+  against 0.790328 mm on wam4/center, an AVX2 CPU against the machine that wrote the reference);
 * the executed metrics of every controller (``tasks``: mean over trials): a run with other trials (e.g.
   ``--quick``'s 3 of the reference's 10, the same first seeds) differs by sampling, so a mean counts as
   different when it lies more than ``k_std`` reference standard deviations (plus ``abs_tol``) away.
