@@ -1,0 +1,156 @@
+"""The teacher of ``train/guided.py``: ILQG plans for a set of random targets on the agent's decision grid, and
+the labels (agent actions) it gives any visited state.
+
+Split from ``train/guided.py``, which re-exports these names.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from wam_ofc_gym.wrappers import unscale_action
+
+
+#: With ``refine``, a teacher plan costing more than this times the median plan is solved again directly on the
+#: stiction model (:class:`Teacher`); the cheaper of the two is kept.
+REPLAN_RATIO = 2.0
+
+
+def action_label(u: np.ndarray, g: np.ndarray, low: np.ndarray, high: np.ndarray) -> np.ndarray:
+    """Invert the training stack's action map ``u = unscale_action(a, low, high) + g(q)``
+    (:func:`~wam_ofc_gym.wrappers.unscale_action`): applied torque ``u`` (N m), gravity compensation ``g``
+    (N m) and the agent's box ``[low, high]`` about g(q) (N m) -> agent action in [-1, 1]^nu (labels outside
+    the box, :class:`~wam_ofc_gym.wrappers.TorqueLimit`, are clipped to it)."""
+    a = 2.0 * (np.asarray(u) - np.asarray(g) - low) / (high - low) - 1.0
+    return np.clip(a, -1.0, 1.0)
+
+
+class Teacher:
+    """ILQG plans for a fixed set of targets on the agent's decision grid; labels states with its torque.
+
+    Args:
+        spec: the run's :class:`~wam_ofc_gym.wrappers.RLEnvSpec` (env id, frame_skip, torque_limit).
+        n_targets: number of targets, drawn from the training box
+            (:data:`~wam_ofc_gym.tasks.RANDOM_TARGET_BOX`) with ``rng``.
+        rng: the run's seeded generator.
+        workers, scheduler: where the plans are solved (:func:`wam_ofc_gym.cluster.run_jobs`): ``workers=0``
+            serially here, ``N`` a Dask LocalCluster of N processes, ``scheduler`` an existing Dask cluster
+            (each plan is one :func:`~wam_ofc_gym.library.plan_job`; the plans are the same everywhere).
+        refine: refine each plan on rollouts with the plant's true Coulomb friction
+            (:class:`~wam_ofc_gym.policies.ilqg.ILQGPolicy` ``refine="stiction"``; default). At 20 ms decisions
+            the paper's plans leave the arm moving at the end, so they execute at about twice their planned cost;
+            the refined plans execute as planned (``tests/test_ilqg_wam.py`` checks both).
+
+    Attributes:
+        targets: (n_targets, 3) target positions, m. plans: their
+            :class:`~wam_ofc_gym.policies.ilqg.Plan`. plan_costs: the plans' costs on the internal model.
+        low, high: (nu,) the agent's torque box about g(q), N m.
+    """
+
+    def __init__(self, spec, n_targets: int, rng: np.random.Generator, *, workers: int | None = 0,
+                 scheduler: str | None = None, refine: bool = True):
+        import gymnasium as gym
+
+        from wam_ofc_gym.library import install_plan, plan_targets
+        from wam_ofc_gym.policies.ilqg import ILQGPolicy
+        from wam_ofc_gym.rollout import trial_perturbations
+        from wam_ofc_gym.tasks import random_positions
+
+        self.env = gym.make(spec.env_id, frame_skip=spec.frame_skip)
+        u = self.env.unwrapped
+        self.targets = random_positions(n_targets, rng)
+        self.low, self.high = spec.agent_box(u)
+        self.perturbations = trial_perturbations(u.model.nu)
+        plan_dt = spec.frame_skip * float(u.model.opt.timestep)
+        coarse = plan_dt * max(1, int(round(0.04 / plan_dt)))
+        # the 4-DoF arm: coarse-to-fine from a 40 ms grid; the 7-DoF arm's light wrist needs the direct solve
+        # (ILQGPolicy's automatic choice: a 40 ms coarse plan of it diverges)
+        options = {"multires": True, "coarse_dt": coarse} if u.model.nv == 4 else {}
+        if refine:
+            options["refine"] = "stiction"
+        self.policy = ILQGPolicy(self.env, cache_size=len(self.targets) + 1, **options)
+        # every target planned once from the nominal start q0, each an independent job (the same plans serially
+        # and on any Dask cluster)
+        make = {"frame_skip": spec.frame_skip}
+        plans = plan_targets(spec.env_id, self.targets.tolist(), make=make, policy=options, workers=workers,
+                             scheduler=scheduler)
+        self.replanned: list[dict] = []
+        if refine:  # a refinement can stall from a poor start: re-plan the costliest directly on the stiction model
+            median = float(np.median([p.cost for p in plans]))
+            redo = [i for i, p in enumerate(plans) if p.cost > REPLAN_RATIO * median]
+            direct = {k: v for k, v in options.items() if k != "refine"} | {"dynamics": {"rollout_coulomb": "stiction"}}
+            alt = plan_targets(spec.env_id, [self.targets[i].tolist() for i in redo], make=make, policy=direct,
+                               workers=workers, scheduler=scheduler) if redo else []
+            for i, p in zip(redo, alt):
+                self.replanned.append({"target": i, "refined_cost": round(plans[i].cost, 2), "direct_cost": round(p.cost, 2)})
+                if p.cost < plans[i].cost:
+                    plans[i] = p
+        for plan in plans:
+            install_plan(self.policy, plan)
+        self.plans = plans
+        self.plan_costs = [p.cost for p in plans]
+
+    def _g(self, obs: np.ndarray) -> np.ndarray:
+        u = self.env.unwrapped
+        return u.gravity_compensation(obs[u.obs_slices["qpos"]])
+
+    def rollouts(self, student, n_episodes: int, rng: np.random.Generator, noise: float, beta: float = 0.0,
+                 augment: int = 0, augment_std: tuple[float, float] = (0.03, 0.3)):
+        """Run ``n_episodes`` perturbed episodes per target; returns (obs (M, n_obs), labels (M, nu) in agent
+        units, mean total cost of the episodes).
+
+        ``student`` is ``None`` (the teacher acts) or ``obs -> agent action``; ``noise`` is the std of the
+        Gaussian noise added to the student's action; with probability ``beta`` a step applies the teacher's
+        action instead (DAgger's mixture policy). ``augment``: labelled copies of every visited state with
+        (q, q̇) moved by N(0, (s·σ_q)², (s·σ_q̇)²), s ~ U(0, 1), ``augment_std = (σ_q rad, σ_q̇ rad/s)``: the
+        teacher's u = ū_k + L_k (x − x̄_k) there, so the student sees the gains and not only the path.
+        """
+        if not 0.0 <= beta <= 1.0:
+            raise ValueError(f"beta must be in [0, 1], got {beta!r}")
+        if augment < 0 or min(augment_std) < 0:
+            raise ValueError(f"augment and augment_std must be >= 0, got {augment!r}, {augment_std!r}")
+        obs_list, lab_list, costs = [], [], []
+        env, policy = self.env, self.policy
+        sq, sqd = env.unwrapped.obs_slices["qpos"], env.unwrapped.obs_slices["qvel"]
+        for t in self.targets:
+            for _ in range(n_episodes):
+                obs, info = env.reset(seed=int(rng.integers(2**31)), options={"target": t, "perturbations": self.perturbations})
+                policy.reset(obs, info)
+                done = False
+                while not done:
+                    a_t = action_label(policy.act(obs), self._g(obs), self.low, self.high)
+                    obs_list.append(obs.copy())
+                    lab_list.append(a_t)
+                    for _ in range(augment):
+                        o, scale = obs.copy(), rng.uniform()
+                        o[sq] += scale * augment_std[0] * rng.standard_normal(sq.stop - sq.start)
+                        o[sqd] += scale * augment_std[1] * rng.standard_normal(sqd.stop - sqd.start)
+                        obs_list.append(o)
+                        lab_list.append(action_label(policy.act(o), self._g(o), self.low, self.high))
+                    if student is None or (beta > 0.0 and rng.random() < beta):
+                        a = a_t
+                    else:
+                        a = np.clip(student(obs) + noise * rng.standard_normal(a_t.shape), -1.0, 1.0)
+                    obs, _, done, _, info = env.step(self.from_agent(a, obs))
+                costs.append(info["total_cost"])
+        return np.array(obs_list), np.array(lab_list), float(np.mean(costs))
+
+    def from_agent(self, a: np.ndarray, obs: np.ndarray) -> np.ndarray:
+        """Agent action -> applied torque (N m), exactly as the training stack maps it."""
+        return unscale_action(a, self.low, self.high) + self._g(obs)
+
+
+def teacher_where(workers: int | None, scheduler: str | None) -> dict:
+    """The teacher's ``workers`` / ``scheduler`` (:class:`Teacher`) from ``--workers`` / ``--scheduler``:
+    ``workers=None`` is the core count when Dask is installed, else 0 (serial)."""
+    import importlib.util
+
+    from wam_ofc_gym.cluster import check_where
+
+    if scheduler is not None:
+        return dict(zip(("workers", "scheduler"), check_where(workers, scheduler)))
+    if workers is None and importlib.util.find_spec("distributed") is None:
+        print("Dask is not installed: planning the teacher's targets serially", flush=True)
+        workers = 0
+    workers, _ = check_where(workers, None)
+    return {"workers": workers, "scheduler": None}
