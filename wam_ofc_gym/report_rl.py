@@ -2,6 +2,8 @@
 
 * ``reference/rl/results.json``: ``wam-ofc reproduce --tasks wam4,wam7 --rl agents --tables-only --out
   reference/rl`` (every controller and every shipped agent, 10 noisy trials per target; :func:`rl_table`);
+* ``reference/rl/finetune_ablation/results.json``: the same command over the fine-tuning comparison's agents
+  (:data:`RL_ABLATION_RESULTS`, the same :func:`rl_table`);
 * ``agents/<name>.train.json``: written by ``python -m train.ship`` beside each shipped agent (how it was
   trained; :func:`agents_table`).
 """
@@ -11,10 +13,12 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-__all__ = ["RL_RESULTS", "agents_table", "load_agent_records", "rl_table"]
+__all__ = ["RL_ABLATION_RESULTS", "RL_RESULTS", "agents_table", "load_agent_records", "rl_table"]
 
 #: The reproduction run with the shipped agents, looked up beside ``results.json``.
 RL_RESULTS = Path("rl") / "results.json"
+#: The reproduction run over the fine-tuning comparison's agents (README block ``rl_ablation``).
+RL_ABLATION_RESULTS = Path("rl") / "finetune_ablation" / "results.json"
 
 _ARM = {"wam4": "4-DoF (`WamReach4-v0`)", "wam7": "7-DoF (`WamReach7-v0`)", "wam7pose": "7-DoF pose"}
 _BASELINES = ("ilqg", "ilqg_mpc", "min_jerk_a", "min_jerk_b", "min_jerk_c", "min_jerk_d")
