@@ -1,5 +1,6 @@
 """The env's reference numbers on fixed action sequences: a digest of every observation, reward, flag and info
-value, and the numbers themselves at a few points (the totals, the summed rewards and the final observations).
+value (computed, not stored), and the numbers themselves at a few points (the totals, the summed rewards and
+the final observations), stored.
 
 Two checks use them (issue 10: a faster step must not change the numbers):
 
@@ -123,5 +124,7 @@ def differences(got: dict, want: dict, rtol: float = RTOL) -> list[str]:
 
 
 if __name__ == "__main__":
-    PATH.write_text(json.dumps({n: run_case(n) for n in CASES}, indent=1) + "\n")
+    # the digest is machine-specific (compared in-run only): not stored
+    PATH.write_text(json.dumps({n: {k: v for k, v in run_case(n).items() if k != "digest"} for n in CASES},
+                               indent=1) + "\n")
     print(PATH.read_text())
