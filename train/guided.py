@@ -88,6 +88,10 @@ class Args(TrainArgs):
     first round about 500 passes, on eight rounds' data about 60)"""
     bc_lr: float = 1e-3
     """Adam learning rate at the start of each round's imitation fit, annealed to 0 over --bc-steps (cosine)"""
+    time_features: bool = True
+    """give the policy and value networks time-to-go features exp(-(1 - phase) T / tau) beside the observation
+    (:class:`~wam_ofc_gym.policies.features.TimeToGoFeatures`), so that the imitation can make the teacher's
+    sharp stop in the last decisions"""
     activation: str = "relu"
     """hidden-layer activation of the policy and value networks: "relu" (fits the teacher's reaches more
     closely than tanh) or "tanh" (SB3's default, what train/ppo.py uses)"""
@@ -269,6 +273,12 @@ def main(argv: list[str] | None = None, args: Args | None = None):
     # ALGO LOGIC: PPO from hyperparams.yml, with the fine-tuning overrides
     policy_kwargs = load_hyperparams(args.hyperparams, args.env_id, "ppo").get("algo", {}).get("policy_kwargs", {})
     policy_kwargs = {**policy_kwargs, "activation_fn": getattr(torch.nn, ACTIVATIONS[args.activation])}
+    if args.time_features:
+        import gymnasium as gym
+
+        from wam_ofc_gym.policies.features import time_features_kwargs
+
+        policy_kwargs.update(time_features_kwargs(gym.make(args.env_id)))
     lr = args.finetune_lr
     if args.finetune_lr_final is not None:
         from stable_baselines3.common.utils import LinearSchedule

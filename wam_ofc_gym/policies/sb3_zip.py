@@ -16,11 +16,13 @@ pickled one through ``custom_objects`` (SB3 then does not deserialize that entry
 
 * ``policy_kwargs`` that hold a class (SB3 pickles the whole dict then): rebuilt from the readable dump
   beside the pickle when every entry is plain JSON except an ``activation_fn`` named in
-  :data:`SAFE_ACTIVATIONS` (torch's own ``ReLU``, ``Tanh``, ...), which is then taken from ``torch.nn``.
+  :data:`SAFE_ACTIVATIONS` (torch's own ``ReLU``, ``Tanh``, ...), which is then taken from ``torch.nn``, and a
+  ``features_extractor_class`` named in :data:`SAFE_EXTRACTORS` (this package's
+  :class:`~wam_ofc_gym.policies.features.TimeToGoFeatures`), imported from this package.
 
 Of the replaced entries only the policy class, the spaces and ``policy_kwargs`` are used to act
-(``predict``). A zip whose ``policy_kwargs`` hold any other object (a custom class, a features extractor)
-cannot be loaded this way: it needs ``trusted=True``. Every problem is a ``ValueError``.
+(``predict``). A zip whose ``policy_kwargs`` hold any other object (a custom class, another features
+extractor) cannot be loaded this way: it needs ``trusted=True``. Every problem is a ``ValueError``.
 """
 
 from __future__ import annotations
@@ -38,6 +40,10 @@ _SERIALIZED = ":serialized:"
 
 #: Activation classes a pickled ``policy_kwargs`` may name and :func:`safe_load` rebuilds (from ``torch.nn``).
 SAFE_ACTIVATIONS = ("ReLU", "Tanh", "ELU", "LeakyReLU", "SiLU", "GELU", "Softplus")
+
+#: Features extractors a pickled ``policy_kwargs`` may name and :func:`safe_load` rebuilds: this package's own
+#: (class path -> module, class name), with plain-JSON ``features_extractor_kwargs``.
+SAFE_EXTRACTORS = {"wam_ofc_gym.policies.features.TimeToGoFeatures": ("wam_ofc_gym.policies.features", "TimeToGoFeatures")}
 
 
 def is_serialized(item) -> bool:
@@ -92,16 +98,23 @@ def _policy_kwargs(item: dict, path) -> dict:
     if item.get(":type:") != "<class 'dict'>":
         raise ValueError(f"{str(path)!r} stores policy_kwargs of {item.get(':type:')!r}, not a dict: use trusted=True "
                          "(--trust-agent) only for a file you trust")
+    import importlib
+
     out = {}
     for name, value in item.items():
         if name in (":type:", _SERIALIZED):
             continue
         m = re.fullmatch(r"<class 'torch\.nn\.modules\.activation\.(\w+)'>", value) if isinstance(value, str) else None
+        e = re.fullmatch(r"<class '([\w.]+)'>", value) if isinstance(value, str) else None
         if name == "activation_fn" and m and m.group(1) in SAFE_ACTIVATIONS:
             out[name] = getattr(torch.nn, m.group(1))
+        elif name == "features_extractor_class" and e and e.group(1) in SAFE_EXTRACTORS:
+            module, cls = SAFE_EXTRACTORS[e.group(1)]
+            out[name] = getattr(importlib.import_module(module), cls)
         elif isinstance(value, str):  # the dump of an object that is not plain JSON (no policy keyword is a string)
             raise ValueError(f"{str(path)!r} stores policy_kwargs[{name!r}] = {value!r}, which this loader does not "
-                             f"rebuild (activation_fn may be torch.nn's {', '.join(SAFE_ACTIVATIONS)}): use trusted=True "
+                             f"rebuild (activation_fn may be torch.nn's {', '.join(SAFE_ACTIVATIONS)}, features_extractor_class "
+                             f"{', '.join(SAFE_EXTRACTORS)}): use trusted=True "
                              "(--trust-agent) only for a file you trust")
         else:
             out[name] = value
