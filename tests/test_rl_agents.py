@@ -183,6 +183,11 @@ def test_guided_training_is_bitwise_deterministic(tmp_path):
     before = weights(runs[0] / "agent_init.zip")
     after = weights(runs[0] / "agent.zip")
     assert any(not torch.equal(before[k], after[k]) for k in before), "PPO changed no weight"
+    # --finetune-log-std applies to a run --init-from another (whose agent_init.zip has log std -3)
+    assert torch.equal(before["log_std"], torch.full((4,), -3.0))
+    _, run_f, _ = main(args=Args(total_timesteps=64, n_envs=2, run_dir=str(tmp_path), progress_bar=False, eval_freq=10**9,
+                                 checkpoint_freq=0, exp_name="f", init_from=str(runs[0]), finetune_log_std=-4.0))
+    assert torch.allclose(weights(run_f / "agent.zip")["log_std"], torch.full((4,), -4.0), atol=1e-2)
     with pytest.raises(ValueError, match="init_from"):
         main(args=Args(total_timesteps=64, run_dir=str(tmp_path), exp_name="d", init_from=str(tmp_path / "none")))
     with pytest.raises(ValueError, match="other env settings"):

@@ -153,7 +153,7 @@ def make_pretrain(args: Args):
     """The ``pretrain`` hook of :func:`train.common.train`: teacher, DAgger, critic fit; returns its stats."""
 
     if args.init_from is not None:
-        return _pretrain_from(Path(args.init_from))
+        return _pretrain_from(Path(args.init_from), args.finetune_log_std)
     where = teacher_where(args.workers, args.scheduler)  # checked before any training
 
     def pretrain(model, spec, run: Path) -> dict:
@@ -231,9 +231,10 @@ def make_pretrain(args: Args):
     return pretrain
 
 
-def _pretrain_from(source: Path):
+def _pretrain_from(source: Path, log_std: float):
     """The ``pretrain`` hook of ``--init-from``: load ``agent_init.zip`` of a finished imitation (a run directory
-    or the file) into the model, after checking that its env settings are this run's; its imitation record and
+    or the file) into the model, after checking that its env settings are this run's, and set the policy's log
+    std to ``log_std`` (``--finetune-log-std``; the source's own when it is the same); its imitation record and
     ``agent_bc.zip`` are copied into the new run (so ``train.select`` and ``train.ship`` see the imitation)."""
     import shutil
 
@@ -249,7 +250,11 @@ def _pretrain_from(source: Path):
         if src_spec != spec:
             raise ValueError(f"init_from {str(path)!r} was trained on other env settings: {src_spec} "
                              f"against this run's {spec}")
+        import torch
+
         model.set_parameters(str(path), exact_match=True, device="cpu")  # weights only, no unpickling
+        with torch.no_grad():
+            model.policy.log_std.fill_(log_std)
         record = path.parent / "pretrain.json"
         pre = json.loads(record.read_text()) if record.is_file() else {}
         for name in ("agent_bc.zip", "agent_init.zip"):
