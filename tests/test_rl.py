@@ -362,3 +362,42 @@ def test_select_scores_noisy_trials_with_fixed_seeds(trained):
     assert run_episode(env, policy, target, seed, noise) == noisy
     assert noisy["total_cost"] != run_episode(env, policy, target, seed)["total_cost"]
 
+
+
+def test_guided_rejects_an_unknown_target_design(tmp_path):
+    """--target-design outside wam_ofc_gym.tasks.TARGET_DESIGNS is a ValueError naming the argument, before any
+    run directory or plan is made."""
+    from train.guided import main
+
+    with pytest.raises(ValueError, match=r"target_design must be one of \['sobol', 'uniform'\], got 'grid'"):
+        main(["--target-design", "grid", "--run-dir", str(tmp_path)])
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_sobol_target_set_fills_the_box_better_than_independent_draws():
+    """target_set: seeded (same rng seed, same targets), inside RANDOM_TARGET_BOX, "uniform" is exactly
+    random_positions, and for 64 targets the Sobol set leaves the box's points nearer to a target than independent
+    draws do: over 8 seeds each, the mean 95th-percentile and largest nearest-target distances over 4000 points of
+    the box are smaller (about 74 vs 91 mm and 113 vs 152 mm). Bad arguments are ValueErrors naming them."""
+    from wam_ofc_gym.tasks import RANDOM_TARGET_BOX, random_positions, target_set
+
+    lo, hi = RANDOM_TARGET_BOX[:, 0], RANDOM_TARGET_BOX[:, 1]
+    a = target_set(64, np.random.default_rng(7))
+    np.testing.assert_array_equal(a, target_set(64, np.random.default_rng(7)))
+    assert a.shape == (64, 3) and np.all(a >= lo) and np.all(a <= hi)
+    assert not np.array_equal(a, target_set(64, np.random.default_rng(8)))
+    np.testing.assert_array_equal(target_set(5, np.random.default_rng(7), "uniform"),
+                                  random_positions(5, np.random.default_rng(7)))
+    probe = np.random.default_rng(0).uniform(lo, hi, (4000, 3))
+
+    def fill(t):
+        d = np.linalg.norm(probe[:, None] - t[None], axis=-1).min(axis=1)
+        return np.percentile(d, 95), d.max()
+
+    sobol = np.mean([fill(target_set(64, np.random.default_rng(s))) for s in range(8)], axis=0)
+    iid = np.mean([fill(target_set(64, np.random.default_rng(s), "uniform")) for s in range(8)], axis=0)
+    assert np.all(sobol < 0.9 * iid), (sobol, iid)
+    with pytest.raises(ValueError, match="design must be one of"):
+        target_set(4, np.random.default_rng(0), "grid")
+    with pytest.raises(ValueError, match="n_targets"):
+        target_set(0, np.random.default_rng(0))

@@ -7,8 +7,9 @@ script starts the same SB3 PPO agent (same env stack, same observation, same [-1
 g(q)) from a policy that imitates the ILQG controller, in the spirit of guided policy search (Levine &
 Koltun, ICML 2013):
 
-1. **Teacher.** ``--n-targets`` targets drawn from the goal-conditioned training box
-   (:data:`~wam_ofc_gym.tasks.RANDOM_TARGET_BOX`, never the paper's targets on purpose), one
+1. **Teacher.** ``--n-targets`` targets spread over the goal-conditioned training box
+   (:data:`~wam_ofc_gym.tasks.RANDOM_TARGET_BOX`, never the paper's targets on purpose; independent draws or a
+   scrambled Sobol set, ``--target-design``), one
    :class:`~wam_ofc_gym.policies.ilqg.ILQGPolicy` plan each, solved on the agent's own decision grid
    (``frame_skip``), so its u = ū_k + L_k (x − x̄_k) is a torque the agent can express, and refined on
    rollouts with the plant's stiction (``ILQGPolicy(refine="stiction")``: on that coarse grid the paper's own
@@ -59,7 +60,10 @@ class Args(TrainArgs):
     """agent decisions of PPO fine-tuning after the imitation (0: imitation only)"""
 
     n_targets: int = 64
-    """random training targets with one ILQG plan each"""
+    """training targets with one ILQG plan each"""
+    target_design: str = "uniform"
+    """how the training targets fill the box (wam_ofc_gym.tasks.target_set): "uniform" (independent draws) or
+    "sobol" (a scrambled Sobol set: fewer held-out targets far from every training target)"""
     teacher_refine: bool = True
     """refine each teacher plan on rollouts with the plant's stiction (ILQGPolicy(refine="stiction")); without it
     the paper's plan on the decision grid leaves the arm moving at the end (about 2x the cost)"""
@@ -161,7 +165,7 @@ def make_pretrain(args: Args):
 
         rng = np.random.default_rng(args.seed)
         t0 = time.time()
-        teacher = Teacher(spec, args.n_targets, rng, **where, refine=args.teacher_refine)
+        teacher = Teacher(spec, args.n_targets, rng, **where, refine=args.teacher_refine, design=args.target_design)
         targets = teacher.targets
         t_plan = time.time() - t0
         costs = np.array(teacher.plan_costs)
@@ -275,6 +279,10 @@ def main(argv: list[str] | None = None, args: Args | None = None):
 
     if args.activation not in ACTIVATIONS:
         raise ValueError(f"activation must be one of {list(ACTIVATIONS)}, got {args.activation!r}")
+    from wam_ofc_gym.tasks import TARGET_DESIGNS
+
+    if args.target_design not in TARGET_DESIGNS:
+        raise ValueError(f"target_design must be one of {list(TARGET_DESIGNS)}, got {args.target_design!r}")
     # ALGO LOGIC: PPO from hyperparams.yml, with the fine-tuning overrides
     policy_kwargs = load_hyperparams(args.hyperparams, args.env_id, "ppo").get("algo", {}).get("policy_kwargs", {})
     policy_kwargs = {**policy_kwargs, "activation_fn": getattr(torch.nn, ACTIVATIONS[args.activation])}

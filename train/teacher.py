@@ -30,12 +30,13 @@ class Teacher:
 
     Args:
         spec: the run's :class:`~wam_ofc_gym.wrappers.RLEnvSpec` (env id, frame_skip, torque_limit).
-        n_targets: number of targets, drawn from the training box
-            (:data:`~wam_ofc_gym.tasks.RANDOM_TARGET_BOX`) with ``rng``.
+        n_targets: number of targets in the training box (:data:`~wam_ofc_gym.tasks.RANDOM_TARGET_BOX`).
         rng: the run's seeded generator.
         workers, scheduler: where the plans are solved (:func:`wam_ofc_gym.cluster.run_jobs`): ``workers=0``
             serially here, ``N`` a Dask LocalCluster of N processes, ``scheduler`` an existing Dask cluster
             (each plan is one :func:`~wam_ofc_gym.library.plan_job`; the plans are the same everywhere).
+        design: how the targets fill the box, :func:`~wam_ofc_gym.tasks.target_set` (``"sobol"``, default: a
+            scrambled Sobol set, seeded from ``rng``; ``"uniform"``: independent draws, the earlier set).
         refine: refine each plan on rollouts with the plant's true Coulomb friction
             (:class:`~wam_ofc_gym.policies.ilqg.ILQGPolicy` ``refine="stiction"``; default). At 20 ms decisions
             the paper's plans leave the arm moving at the end, so they execute at about twice their planned cost;
@@ -48,17 +49,17 @@ class Teacher:
     """
 
     def __init__(self, spec, n_targets: int, rng: np.random.Generator, *, workers: int | None = 0,
-                 scheduler: str | None = None, refine: bool = True):
+                 scheduler: str | None = None, refine: bool = True, design: str = "sobol"):
         import gymnasium as gym
 
         from wam_ofc_gym.library import install_plan, plan_targets
         from wam_ofc_gym.policies.ilqg import ILQGPolicy
         from wam_ofc_gym.rollout import trial_perturbations
-        from wam_ofc_gym.tasks import random_positions
+        from wam_ofc_gym.tasks import target_set
 
         self.env = gym.make(spec.env_id, frame_skip=spec.frame_skip)
         u = self.env.unwrapped
-        self.targets = random_positions(n_targets, rng)
+        self.targets = target_set(n_targets, rng, design)
         self.low, self.high = spec.agent_box(u)
         self.perturbations = trial_perturbations(u.model.nu)
         plan_dt = spec.frame_skip * float(u.model.opt.timestep)
