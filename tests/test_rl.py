@@ -401,3 +401,33 @@ def test_sobol_target_set_fills_the_box_better_than_independent_draws():
         target_set(4, np.random.default_rng(0), "grid")
     with pytest.raises(ValueError, match="n_targets"):
         target_set(0, np.random.default_rng(0))
+
+
+def test_train_env_trial_noise_native_equals_dummy_and_perturbs_the_start():
+    """make_train_env(trial_noise=True): the native vector env and SB3's DummyVecEnv draw the same trial noise
+    (same observations, rewards for the same seed and actions), the start posture is off q0 by the trial's
+    ~5 mrad, and without it every arm starts exactly at q0; resolve() takes --trial-noise over the yml (False)."""
+    from train.common import TrainArgs, make_train_env, resolve
+    from wam_ofc_gym.envs.perturbation import TRIAL_QPOS_NOISE_STD
+    from wam_ofc_gym.wrappers import RLEnvSpec
+
+    spec = RLEnvSpec("WamReach4-v0", frame_skip=10, gravity_compensated=True, torque_limit=15.0, algo="ppo",
+                     shaping="position", reward_scale=1e-3, env_kwargs={"target": "random"})
+    n = 4
+    native, dummy = (make_train_env(spec, n, 3, v, trial_noise=True) for v in ("native", "dummy"))
+    plain = make_train_env(spec, n, 3, "native")
+    o_n, o_d, o_p = native.reset(), dummy.reset(), plain.reset()
+    np.testing.assert_array_equal(o_n, o_d)
+    single = spec.make_env().unwrapped
+    sq, start = single.obs_slices["qpos"], single.init_qpos
+    np.testing.assert_array_equal(o_p[:, sq], np.tile(start, (n, 1)).astype(o_p.dtype))
+    offsets = o_n[:, sq] - start
+    assert 0.3 * TRIAL_QPOS_NOISE_STD < np.std(offsets) < 3 * TRIAL_QPOS_NOISE_STD, offsets
+    a = np.random.default_rng(0).uniform(-1, 1, (n, 4)).astype(np.float32)
+    (s_n, r_n, _, _), (s_d, r_d, _, _) = native.step(a), dummy.step(a)
+    np.testing.assert_array_equal(s_n, s_d)
+    np.testing.assert_array_equal(r_n, r_d)
+    for v in (native, dummy, plain):
+        v.close()
+    assert resolve(TrainArgs(), {"env": {}, "total_timesteps": 1})["trial_noise"] is False
+    assert resolve(TrainArgs(trial_noise=True), {"env": {"trial_noise": False}, "total_timesteps": 1})["trial_noise"]

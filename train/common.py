@@ -60,6 +60,9 @@ class TrainArgs:
     """potential-based shaping for learning: "none", "position" or "terminal" (exact for gamma = 1)"""
     n_envs: int | None = None
     """number of vectorised training envs"""
+    trial_noise: bool | None = None
+    """training episodes carry the evaluation's trial variation (wam_ofc_gym.rollout.trial_perturbations:
+    start-posture, start-speed and joint-torque noise), as the README's table and train.select score agents"""
     vec_env: str = "native"
     """"native" (the batched vector env, gym.make_vec(..., "vector_entry_point"); fastest), "dummy" (SB3's
     DummyVecEnv, one process, same numbers as native) or "subproc" (one process per env)"""
@@ -136,7 +139,8 @@ def load_hyperparams(path: str | Path, env_id: str, algo: str) -> dict:
 def resolve(args: TrainArgs, hp: dict) -> dict:
     """The env settings: command-line values where given, else hyperparams.yml's ``env`` entry."""
     env = dict(hp.get("env", {}))
-    for key in ("frame_skip", "gravity_compensated", "reward_scale", "torque_limit", "shaping", "n_envs"):
+    env.setdefault("trial_noise", False)
+    for key in ("frame_skip", "gravity_compensated", "reward_scale", "torque_limit", "shaping", "n_envs", "trial_noise"):
         if getattr(args, key) is not None:
             env[key] = getattr(args, key)
     total = args.total_timesteps if args.total_timesteps is not None else hp["total_timesteps"]
@@ -153,8 +157,22 @@ def seed_everything(seed: int, torch_threads: int) -> None:
     torch.set_num_threads(torch_threads)
 
 
-def make_train_env(spec: RLEnvSpec, n_envs: int, seed: int, vec_env: str = "native"):
-    """``n_envs`` goal-conditioned training envs (random targets), seeded ``seed + i``, scaled reward.
+def trial_noise_kwargs(spec: RLEnvSpec, trial_noise: bool) -> dict:
+    """The env keyword arguments that give every episode of ``spec``'s env the trial variation
+    (``{"perturbations": trial_perturbations(dof)}``), or ``{}`` for noise-free episodes."""
+    if not trial_noise:
+        return {}
+    import gymnasium as gym
+
+    from wam_ofc_gym.rollout import trial_perturbations
+
+    return {"perturbations": trial_perturbations(int(gym.spec(spec.env_id).kwargs.get("dof", 4)))}
+
+
+def make_train_env(spec: RLEnvSpec, n_envs: int, seed: int, vec_env: str = "native", trial_noise: bool = False):
+    """``n_envs`` goal-conditioned training envs (random targets), seeded ``seed + i``, scaled reward;
+    ``trial_noise``: every episode carries the trial variation (:func:`trial_noise_kwargs`; the saved
+    :class:`~wam_ofc_gym.wrappers.RLEnvSpec` stays noise-free, so evaluation chooses its own noise).
 
     ``vec_env``: "native" (:func:`wam_ofc_gym.sb3_vec.make_rl_vec_env`: the arms of one vector env, the
     wrappers batched; for the same seed the numbers of "dummy"), "dummy" (SB3 ``DummyVecEnv`` of
@@ -167,9 +185,10 @@ def make_train_env(spec: RLEnvSpec, n_envs: int, seed: int, vec_env: str = "nati
     if vec_env == "native":
         from wam_ofc_gym.sb3_vec import make_rl_vec_env
 
-        venv = make_rl_vec_env(spec, n_envs, monitor=True, scale_reward=True)
+        venv = make_rl_vec_env(spec, n_envs, monitor=True, scale_reward=True, **trial_noise_kwargs(spec, trial_noise))
     else:
-        thunks = [lambda: spec.make_env(monitor=True, scale_reward=True) for _ in range(n_envs)]
+        noise = trial_noise_kwargs(spec, trial_noise)
+        thunks = [lambda: spec.make_env(monitor=True, scale_reward=True, **noise) for _ in range(n_envs)]
         venv = (DummyVecEnv if vec_env == "dummy" else SubprocVecEnv)(thunks)
     venv.seed(seed)
     return venv
@@ -249,7 +268,7 @@ def train(args: TrainArgs, algo: str, algo_cls, algo_kwargs_override: dict | Non
         shaping=str(env_cfg.get("shaping", "none")),
     )
     n_envs = int(env_cfg["n_envs"])
-    venv = make_train_env(spec, n_envs, args.seed, args.vec_env)
+    venv = make_train_env(spec, n_envs, args.seed, args.vec_env, bool(env_cfg["trial_noise"]))
     spec.obs_dim, spec.act_dim = int(venv.observation_space.shape[0]), int(venv.action_space.shape[0])
     spec.write(run / DIR_SIDECAR)  # sidecar for best_model.zip (directory fallback)
     (run / "checkpoints").mkdir(exist_ok=True)

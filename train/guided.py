@@ -48,7 +48,7 @@ from pathlib import Path
 
 import numpy as np
 
-from train.common import TrainArgs, load_hyperparams, parse_args, train
+from train.common import TrainArgs, load_hyperparams, parse_args, resolve, train, trial_noise_kwargs
 from train.teacher import REPLAN_RATIO, Teacher, action_label, teacher_where  # noqa: F401 (re-exported)
 
 
@@ -206,7 +206,8 @@ def make_pretrain(args: Args):
 
         critic = None
         if args.critic_episodes > 0:  # Monte-Carlo returns of the training reward under the imitating policy
-            env = spec.make_env(monitor=False, scale_reward=True)
+            noisy = bool(resolve(args, load_hyperparams(args.hyperparams, args.env_id, "ppo"))["trial_noise"])
+            env = spec.make_env(monitor=False, scale_reward=True, **trial_noise_kwargs(spec, noisy))  # PPO's episodes
             obs_c, ret_c = [], []
             for e in range(args.critic_episodes):
                 t = targets[e % len(targets)]
