@@ -8,8 +8,8 @@ g(q)) from a policy that imitates the ILQG controller, in the spirit of guided p
 Koltun, ICML 2013):
 
 1. **Teacher.** ``--n-targets`` targets spread over the goal-conditioned training box
-   (:data:`~wam_ofc_gym.tasks.RANDOM_TARGET_BOX`, never the paper's targets on purpose; independent draws or a
-   scrambled Sobol set, ``--target-design``), one
+   (:data:`~wam_ofc_gym.tasks.RANDOM_TARGET_BOX`, never the paper's targets on purpose; a scrambled Sobol set,
+   ``--target-design``), one
    :class:`~wam_ofc_gym.policies.ilqg.ILQGPolicy` plan each, solved on the agent's own decision grid
    (``frame_skip``), so its u = ū_k + L_k (x − x̄_k) is a torque the agent can express, and refined on
    rollouts with the plant's stiction (``ILQGPolicy(refine="stiction")``: on that coarse grid the paper's own
@@ -30,7 +30,8 @@ Koltun, ICML 2013):
 3. **Critic.** The value network is fitted to Monte-Carlo returns of the imitating policy under the training
    reward, so that PPO's first updates do not follow a random critic.
 4. **RL.** PPO (``ppo`` entry of hyperparams.yml, with ``--finetune-*`` overrides) fine-tunes on the
-   training reward: -(the paper's cost) with the exact potential shaping, scaled. ``--total-timesteps 0``
+   training reward: -(the paper's cost) with the exact potential shaping, scaled, in episodes with the trial
+   variation the agents are scored under (``--trial-noise``). ``--total-timesteps 0``
    stops after imitation.
 
 The imitation-only agent is saved as ``<run>/agent_bc.zip`` (same sidecar), PPO's starting point (the imitation
@@ -48,7 +49,7 @@ from pathlib import Path
 
 import numpy as np
 
-from train.common import TrainArgs, load_hyperparams, parse_args, resolve, train, trial_noise_kwargs
+from train.common import TrainArgs, load_hyperparams, parse_args, train
 from train.teacher import REPLAN_RATIO, Teacher, action_label, teacher_where  # noqa: F401 (re-exported)
 
 
@@ -61,9 +62,14 @@ class Args(TrainArgs):
 
     n_targets: int = 64
     """training targets with one ILQG plan each"""
-    target_design: str = "uniform"
-    """how the training targets fill the box (wam_ofc_gym.tasks.target_set): "uniform" (independent draws) or
-    "sobol" (a scrambled Sobol set: fewer held-out targets far from every training target)"""
+    target_design: str = "sobol"
+    """how the training targets fill the box (wam_ofc_gym.tasks.target_set): "sobol" (a scrambled Sobol set:
+    fewer held-out targets far from every training target, where imitations fail) or "uniform" (independent
+    draws, the recipe before)"""
+    trial_noise: bool | None = True
+    """PPO's training episodes carry the evaluation's trial variation (wam_ofc_gym.rollout.trial_perturbations:
+    start-posture, start-speed and joint-torque noise), as DAgger's episodes, train.select and the README's table
+    do (the critic is fitted on noise-free episodes)"""
     teacher_refine: bool = True
     """refine each teacher plan on rollouts with the plant's stiction (ILQGPolicy(refine="stiction")); without it
     the paper's plan on the decision grid leaves the arm moving at the end (about 2x the cost)"""
@@ -206,8 +212,8 @@ def make_pretrain(args: Args):
 
         critic = None
         if args.critic_episodes > 0:  # Monte-Carlo returns of the training reward under the imitating policy
-            noisy = bool(resolve(args, load_hyperparams(args.hyperparams, args.env_id, "ppo"))["trial_noise"])
-            env = spec.make_env(monitor=False, scale_reward=True, **trial_noise_kwargs(spec, noisy))  # PPO's episodes
+            # noise-free episodes, also when PPO's carry the trial noise: the critic's starting values only
+            env = spec.make_env(monitor=False, scale_reward=True)
             obs_c, ret_c = [], []
             for e in range(args.critic_episodes):
                 t = targets[e % len(targets)]
@@ -266,7 +272,8 @@ def _pretrain_from(source: Path, log_std: float):
             if (path.parent / name).is_file() and (path.parent / name).resolve() != (run / name).resolve():
                 shutil.copyfile(path.parent / name, run / name)
                 spec.save(run / name)
-        return {**pre, "init_from": str(path)}
+        # train() replaces wall_time_s by this run's (loading only); the imitation's own stays beside it
+        return {**pre, "init_from": str(path), "imitation_wall_time_s": pre.get("imitation_wall_time_s", pre.get("wall_time_s"))}
 
     return pretrain
 

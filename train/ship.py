@@ -35,6 +35,18 @@ def _decisions(file: str, final: int) -> int:
     return steps if steps is not None else (0 if file == "agent_bc.zip" else final)
 
 
+def imitation_wall_time(pre: dict) -> float | None:
+    """The imitation's wall time, s, of a run's ``pretrain`` record: its own, or for a run fine-tuned with
+    ``--init-from`` the source imitation's (recorded as ``imitation_wall_time_s``, or read from the source run's
+    ``pretrain.json`` for runs made before that was recorded); ``None`` when unknown."""
+    if "init_from" not in pre:
+        return pre.get("wall_time_s")
+    if pre.get("imitation_wall_time_s") is not None:
+        return pre["imitation_wall_time_s"]
+    record = Path(pre["init_from"]).parent / "pretrain.json"
+    return json.loads(record.read_text()).get("wall_time_s") if record.is_file() else None
+
+
 def stopped_summary(run: Path, args: dict) -> dict:
     """What ``summary.json`` would hold for a run stopped before its end (killed, so it never wrote one): its
     decisions are the last checkpoint's, its PPO wall time runs from ``agent_bc.zip`` (the end of the
@@ -85,7 +97,7 @@ def training_record(run: Path, name: str, zip_bytes: bytes) -> dict:
                        "curve": curve},
         "paper_targets_curve": paper_curve,
         "decisions": summary["decisions"], "ppo_wall_time_s": summary["wall_time_s"],
-        "decisions_per_s": summary["decisions_per_s"], "pretrain_wall_time_s": pre.get("wall_time_s"),
+        "decisions_per_s": summary["decisions_per_s"], "pretrain_wall_time_s": imitation_wall_time(pre),
         "plan_time_s": pre.get("plan_time_s"), "n_envs": summary["n_envs"], "torch_threads": summary["torch_threads"],
         "loadavg_1min": summary.get("loadavg_1min"), "stopped_early": summary.get("stopped_early", False),
         "planned_decisions": int(args["env"]["total_timesteps"]), "sha256": hashlib.sha256(zip_bytes).hexdigest(),

@@ -35,8 +35,8 @@ class Teacher:
         workers, scheduler: where the plans are solved (:func:`wam_ofc_gym.cluster.run_jobs`): ``workers=0``
             serially here, ``N`` a Dask LocalCluster of N processes, ``scheduler`` an existing Dask cluster
             (each plan is one :func:`~wam_ofc_gym.library.plan_job`; the plans are the same everywhere).
-        design: how the targets fill the box, :func:`~wam_ofc_gym.tasks.target_set`: ``"uniform"`` (default,
-            independent draws from ``rng``) or ``"sobol"`` (a scrambled Sobol set seeded from ``rng``).
+        design: how the targets fill the box, :func:`~wam_ofc_gym.tasks.target_set`: ``"sobol"`` (default, a
+            scrambled Sobol set seeded from ``rng``) or ``"uniform"`` (independent draws from ``rng``).
         refine: refine each plan on rollouts with the plant's true Coulomb friction
             (:class:`~wam_ofc_gym.policies.ilqg.ILQGPolicy` ``refine="stiction"``; default). At 20 ms decisions
             the paper's plans leave the arm moving at the end, so they execute at about twice their planned cost;
@@ -49,7 +49,7 @@ class Teacher:
     """
 
     def __init__(self, spec, n_targets: int, rng: np.random.Generator, *, workers: int | None = 0,
-                 scheduler: str | None = None, refine: bool = True, design: str = "uniform"):
+                 scheduler: str | None = None, refine: bool = True, design: str = "sobol"):
         import gymnasium as gym
 
         from wam_ofc_gym.library import install_plan, plan_targets

@@ -319,12 +319,16 @@ def update_readme(readme: str | Path, results: str | Path, bench: str | Path, ch
         par_res = json.loads(par.read_text())
         why = _parallel_why_from_files(Path(results), par, Path(bench).with_name(OVERHEAD_BENCH))
         blocks["parallel"] = lambda results, bench: parallel_table(results, par_res, why)
-    from .report_rl import RL_ABLATION_RESULTS, RL_RESULTS, agents_table, load_agent_records, rl_table
+    from .report_rl import (RL_ABLATION_RESULTS, RL_RECIPE_DIR, RL_RESULTS, agents_table, load_agent_records,
+                            recipe_table, rl_table)
 
     for name, rel in (("rl", RL_RESULTS), ("rl_ablation", RL_ABLATION_RESULTS)):
         rl = Path(results).parent / rel
         if rl.exists():
             blocks[name] = lambda results, bench, rl_res=json.loads(rl.read_text()): rl_table(rl_res)
+    recipes = Path(results).parent / RL_RECIPE_DIR
+    if (recipes / "index.json").exists():
+        blocks["rl_recipe"] = lambda results, bench: recipe_table(recipes)
     records = load_agent_records(readme.parent / "agents")
     if records:
         blocks["agents"] = lambda results, bench: agents_table(records)

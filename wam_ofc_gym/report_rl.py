@@ -4,6 +4,8 @@
   reference/rl`` (every controller and every shipped agent, 10 noisy trials per target; :func:`rl_table`);
 * ``reference/rl/finetune_ablation/results.json``: the same command over the fine-tuning comparison's agents
   (:data:`RL_ABLATION_RESULTS`, the same :func:`rl_table`);
+* ``reference/rl/recipe_ablation/``: ``train.select`` outputs and ``args.json`` of guided runs with other
+  recipes (:data:`RL_RECIPE_DIR`; :func:`recipe_table`);
 * ``agents/<name>.train.json``: written by ``python -m train.ship`` beside each shipped agent (how it was
   trained; :func:`agents_table`).
 """
@@ -13,12 +15,15 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-__all__ = ["RL_ABLATION_RESULTS", "RL_RESULTS", "agents_table", "load_agent_records", "rl_table"]
+__all__ = ["RL_ABLATION_RESULTS", "RL_RECIPE_DIR", "RL_RESULTS", "agents_table", "load_agent_records", "recipe_table",
+           "rl_table"]
 
 #: The reproduction run with the shipped agents, looked up beside ``results.json``.
 RL_RESULTS = Path("rl") / "results.json"
 #: The reproduction run over the fine-tuning comparison's agents (README block ``rl_ablation``).
 RL_ABLATION_RESULTS = Path("rl") / "finetune_ablation" / "results.json"
+#: Held-out scores of guided runs with other recipes (README block ``rl_recipe``), beside ``results.json``.
+RL_RECIPE_DIR = Path("rl") / "recipe_ablation"
 
 _ARM = {"wam4": "4-DoF (`WamReach4-v0`)", "wam7": "7-DoF (`WamReach7-v0`)", "wam7pose": "7-DoF pose"}
 _BASELINES = ("ilqg", "ilqg_mpc", "min_jerk_a", "min_jerk_b", "min_jerk_c", "min_jerk_d")
@@ -84,4 +89,42 @@ def agents_table(records: list[dict]) -> str:
                    f"{r['validation']['mean_cost']:.0f} / {curve[-1][1]:.0f} ({episodes}) | {pre_s} | "
                    f"{r['ppo_wall_time_s'] / 60:.1f} min | {r['decisions_per_s']:.0f} | "
                    f"{r['loadavg_1min'] if r.get('loadavg_1min') is not None else '-'} | {r['bytes'] / 1e6:.2f} MB |")
+    return "\n".join(out)
+
+
+def _recipe(args: dict) -> str:
+    """A guided run's recipe from its resolved ``args.json`` arguments (flags absent from older runs take the
+    values those runs had: independent target draws, noise-free PPO episodes)."""
+    a = args["args"]
+    noisy = a.get("trial_noise") if a.get("trial_noise") is not None else args.get("env", {}).get("trial_noise", False)
+    text = (f"{a.get('target_design') or 'uniform'} targets; PPO {a['total_timesteps'] / 1e3:.0f}k on "
+            f"{'noisy' if noisy else 'noise-free'} episodes, lr {a['finetune_lr']:g}, log std {a['finetune_log_std']:g}")
+    if not a.get("init_from"):
+        return text
+    run = Path(a["init_from"])  # the source run directory, or its agent_init.zip
+    run = run.parent if run.suffix == ".zip" else run
+    return text + f"; fine-tuned from `{run.parent.name}`'s imitation"
+
+
+def recipe_table(directory: str | Path) -> str:
+    """One row per run of ``directory/index.json``'s sets and seeds: its recipe (:func:`_recipe`), and the
+    held-out validation cost (``train.select``: mean and median over 20 targets x 3 noisy trials) of the
+    imitation, the selected candidate (and its decisions) and the last one."""
+    directory = Path(directory)
+    index = json.loads((directory / "index.json").read_text())
+    out = ["| set | seed | recipe | held-out mean: imitation / selected / last | median: imitation / selected / last "
+           "| selected at |", "|---|---|---|---|---|---|"]
+    for name in index["sets"]:
+        for sel_file in sorted(directory.glob(f"{name}__s*.selection.json")):
+            seed = sel_file.name[len(name) + 3:].split(".")[0]
+            sel = json.loads(sel_file.read_text())
+            args = json.loads((directory / f"{name}__s{seed}.args.json").read_text())
+            rows = sel["candidates"]
+            chosen = next(c for c in rows if c["file"] == sel["selected"])
+            first, last = rows[0], rows[-1]
+            steps = chosen["file"].split("_")[1] if "_steps" in chosen["file"] else "0"
+            out.append(f"| `{name}` | {seed} | {_recipe(args)} | {first['validation_mean_cost']:.0f} / "
+                       f"**{chosen['validation_mean_cost']:.0f}** / {last['validation_mean_cost']:.0f} | "
+                       f"{first['validation_median_cost']:.0f} / {chosen['validation_median_cost']:.0f} / "
+                       f"{last['validation_median_cost']:.0f} | {int(steps) / 1e3:.0f}k |")
     return "\n".join(out)
