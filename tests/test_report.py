@@ -111,7 +111,8 @@ def test_parallel_why_from_job_times_and_the_overhead_bench():
 def test_recipe_table_reads_the_selection_and_the_recipe_of_each_run(tmp_path):
     """recipe_table: one row per set (index order) and seed, the recipe from the run's resolved arguments (a run
     made before --target-design / --trial-noise existed reads as uniform targets and noise-free PPO), the held-out
-    mean and median of the imitation, the selected candidate (bold) and the last, and the selected decisions."""
+    mean and median of the imitation, the selected candidate (bold) and the last, the selected decisions and the
+    wall times of the run's summary.json."""
     from wam_ofc_gym.report_rl import recipe_table
 
     def cand(name, mean, median):
@@ -128,10 +129,13 @@ def test_recipe_table_reads_the_selection_and_the_recipe_of_each_run(tmp_path):
         (tmp_path / f"{name}__s2.selection.json").write_text(json.dumps({"selected": sel, "candidates": [
             cand("agent_bc.zip", 900.4, 120.2), cand("checkpoints/agent_800000_steps.zip", 150.6, 118.0),
             cand("agent.zip", 210.0, 160.4)]}))
+    (tmp_path / "old__s2.summary.json").write_text(json.dumps(
+        {"wall_time_s": 1500.0, "loadavg_1min": 2.5, "pretrain": {"wall_time_s": 1710.0}}))
     rows = recipe_table(tmp_path).splitlines()[2:]
     assert len(rows) == 2 and rows[0].startswith("| `new` | 2 |") and rows[1].startswith("| `old` | 2 |")
     assert "| sobol targets; PPO 400k on noisy episodes, lr 1e-05, log std -4; fine-tuned from `base`'s imitation |" \
         in rows[0], rows[0]
     assert "| 900 / **900** / 210 | 120 / 120 / 160 | 0k |" in rows[0], rows[0]
     assert ("| uniform targets; PPO 1200k on noise-free episodes, lr 3e-05, log std -3 | 900 / **151** / 210 | "
-            "120 / 118 / 160 | 800k |") in rows[1], rows[1]
+            "120 / 118 / 160 | 800k | 28.5 + 25.0 min (2.5) |") in rows[1], rows[1]
+    assert rows[0].endswith("| 0k | - |"), rows[0]  # no summary.json: no wall time

@@ -106,6 +106,17 @@ def _recipe(args: dict) -> str:
     return text + f"; fine-tuned from `{run.parent.name}`'s imitation"
 
 
+def _wall(summary_file: Path) -> str:
+    """``"<imitation> + <PPO> min (<load>)"`` from a run's ``summary.json`` (the imitation "-" for an
+    ``--init-from`` run, which only loaded one); "-" without the file."""
+    if not summary_file.is_file():
+        return "-"
+    summary = json.loads(summary_file.read_text())
+    pre = summary.get("pretrain", {})
+    imitation = "-" if "init_from" in pre or "wall_time_s" not in pre else f"{pre['wall_time_s'] / 60:.1f}"
+    return f"{imitation} + {summary['wall_time_s'] / 60:.1f} min ({summary.get('loadavg_1min', '-')})"
+
+
 def recipe_table(directory: str | Path) -> str:
     """One row per run of ``directory/index.json``'s sets and seeds: its recipe (:func:`_recipe`), and the
     held-out validation cost (``train.select``: mean and median over 20 targets x 3 noisy trials) of the
@@ -113,7 +124,7 @@ def recipe_table(directory: str | Path) -> str:
     directory = Path(directory)
     index = json.loads((directory / "index.json").read_text())
     out = ["| set | seed | recipe | held-out mean: imitation / selected / last | median: imitation / selected / last "
-           "| selected at |", "|---|---|---|---|---|---|"]
+           "| selected at | wall time: imitation + PPO (1-min load) |", "|---|---|---|---|---|---|---|"]
     for name in index["sets"]:
         for sel_file in sorted(directory.glob(f"{name}__s*.selection.json")):
             seed = sel_file.name[len(name) + 3:].split(".")[0]
@@ -126,5 +137,6 @@ def recipe_table(directory: str | Path) -> str:
             out.append(f"| `{name}` | {seed} | {_recipe(args)} | {first['validation_mean_cost']:.0f} / "
                        f"**{chosen['validation_mean_cost']:.0f}** / {last['validation_mean_cost']:.0f} | "
                        f"{first['validation_median_cost']:.0f} / {chosen['validation_median_cost']:.0f} / "
-                       f"{last['validation_median_cost']:.0f} | {int(steps) / 1e3:.0f}k |")
+                       f"{last['validation_median_cost']:.0f} | {int(steps) / 1e3:.0f}k | "
+                       f"{_wall(directory / f'{name}__s{seed}.summary.json')} |")
     return "\n".join(out)
