@@ -99,6 +99,8 @@ def _recipe(args: dict) -> str:
     noisy = a.get("trial_noise") if a.get("trial_noise") is not None else args.get("env", {}).get("trial_noise", False)
     text = (f"{a.get('target_design') or 'uniform'} targets; PPO {a['total_timesteps'] / 1e3:.0f}k on "
             f"{'noisy' if noisy else 'noise-free'} episodes, lr {a['finetune_lr']:g}, log std {a['finetune_log_std']:g}")
+    if a.get("finetune_target_kl", 0.01) != 0.01:
+        text += f", target_kl {a['finetune_target_kl']:g}"
     if not a.get("init_from"):
         return text
     run = Path(a["init_from"])  # the source run directory, or its agent_init.zip
