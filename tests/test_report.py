@@ -123,7 +123,8 @@ def test_recipe_table_reads_the_selection_and_the_recipe_of_each_run(tmp_path):
             ("old", {"args": {"total_timesteps": 1200000, "finetune_lr": 3e-5, "finetune_log_std": -3.0}},
              "checkpoints/agent_800000_steps.zip"),
             ("new", {"args": {"total_timesteps": 400000, "finetune_lr": 1e-5, "finetune_log_std": -4.0,
-                              "target_design": "sobol", "trial_noise": True, "init_from": "/x/base/run/agent_init.zip"}},
+                              "target_design": "sobol", "trial_noise": True, "init_from": "/x/base/run/agent_init.zip"},
+                     "env": {"trial_noise": True}},
              "agent_bc.zip")):
         (tmp_path / f"{name}__s2.args.json").write_text(json.dumps(args))
         (tmp_path / f"{name}__s2.selection.json").write_text(json.dumps({"selected": sel, "candidates": [

@@ -162,11 +162,10 @@ def trial_noise_kwargs(spec: RLEnvSpec, trial_noise: bool) -> dict:
     (``{"perturbations": trial_perturbations(dof)}``), or ``{}`` for noise-free episodes."""
     if not trial_noise:
         return {}
-    import gymnasium as gym
-
+    from wam_ofc_gym import ENV_IDS
     from wam_ofc_gym.rollout import trial_perturbations
 
-    return {"perturbations": trial_perturbations(int(gym.spec(spec.env_id).kwargs.get("dof", 4)))}
+    return {"perturbations": trial_perturbations(ENV_IDS[spec.env_id]["dof"])}
 
 
 def make_train_env(spec: RLEnvSpec, n_envs: int, seed: int, vec_env: str = "native", trial_noise: bool = False):
@@ -182,12 +181,12 @@ def make_train_env(spec: RLEnvSpec, n_envs: int, seed: int, vec_env: str = "nati
 
     if vec_env not in VEC_ENVS:
         raise ValueError(f"vec_env must be one of {list(VEC_ENVS)}, got {vec_env!r}")
+    noise = trial_noise_kwargs(spec, trial_noise)
     if vec_env == "native":
         from wam_ofc_gym.sb3_vec import make_rl_vec_env
 
-        venv = make_rl_vec_env(spec, n_envs, monitor=True, scale_reward=True, **trial_noise_kwargs(spec, trial_noise))
+        venv = make_rl_vec_env(spec, n_envs, monitor=True, scale_reward=True, **noise)
     else:
-        noise = trial_noise_kwargs(spec, trial_noise)
         thunks = [lambda: spec.make_env(monitor=True, scale_reward=True, **noise) for _ in range(n_envs)]
         venv = (DummyVecEnv if vec_env == "dummy" else SubprocVecEnv)(thunks)
     venv.seed(seed)

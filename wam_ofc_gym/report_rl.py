@@ -93,10 +93,10 @@ def agents_table(records: list[dict]) -> str:
 
 
 def _recipe(args: dict) -> str:
-    """A guided run's recipe from its resolved ``args.json`` arguments (flags absent from older runs take the
-    values those runs had: independent target draws, noise-free PPO episodes)."""
+    """A guided run's recipe from its ``args.json`` (its arguments and resolved env settings; flags absent from
+    older runs take the values those runs had: independent target draws, noise-free PPO episodes)."""
     a = args["args"]
-    noisy = a.get("trial_noise") if a.get("trial_noise") is not None else args.get("env", {}).get("trial_noise", False)
+    noisy = args.get("env", {}).get("trial_noise", False)  # the resolved value (flag or hyperparams.yml)
     text = (f"{a.get('target_design') or 'uniform'} targets; PPO {a['total_timesteps'] / 1e3:.0f}k on "
             f"{'noisy' if noisy else 'noise-free'} episodes, lr {a['finetune_lr']:g}, log std {a['finetune_log_std']:g}")
     if a.get("finetune_target_kl", 0.01) != 0.01:
