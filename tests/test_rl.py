@@ -374,6 +374,16 @@ def test_guided_rejects_an_unknown_target_design(tmp_path):
     assert list(tmp_path.iterdir()) == []
 
 
+def test_guided_rejects_a_gae_lambda_outside_0_1(tmp_path):
+    """--finetune-gae-lambda outside [0, 1] is a ValueError naming the argument and the range, before any run
+    directory or plan is made."""
+    from train.guided import main
+
+    with pytest.raises(ValueError, match=r"finetune_gae_lambda must be in \[0, 1\], got 1.5"):
+        main(["--finetune-gae-lambda", "1.5", "--run-dir", str(tmp_path)])
+    assert list(tmp_path.iterdir()) == []
+
+
 def test_sobol_target_set_fills_the_box_better_than_independent_draws():
     """target_set: seeded (same rng seed, same targets), inside RANDOM_TARGET_BOX, "uniform" is exactly
     random_positions, and for 64 targets the Sobol set leaves the box's points nearer to a target than independent

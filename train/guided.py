@@ -119,6 +119,10 @@ class Args(TrainArgs):
     """PPO clip range for fine-tuning"""
     finetune_target_kl: float = 0.01
     """PPO's target_kl for fine-tuning: stop an update's epochs once the KL divergence passes 1.5x this (0: off)"""
+    finetune_gae_lambda: float = 0.95
+    """PPO's GAE lambda for fine-tuning, in [0, 1]: 1 gives Monte-Carlo advantages (returns-to-go minus the
+    critic), unbiased however far the critic, fitted to the deterministic imitation's returns, is from the
+    stochastic policy's; below 1 trades that bias for variance"""
     finetune_kl_coef: float = 0.0
     """weight β of the penalty β·KL(π ‖ π_imitation) in PPO's loss, nats per state (train/anchor.py; 0: plain PPO)"""
     init_from: str | None = None
@@ -305,7 +309,10 @@ def main(argv: list[str] | None = None, args: Args | None = None):
         from stable_baselines3.common.utils import LinearSchedule
 
         lr = LinearSchedule(args.finetune_lr, args.finetune_lr_final, 1.0)  # over the whole total_timesteps
-    override = {"learning_rate": lr, "clip_range": args.finetune_clip, "policy_kwargs": policy_kwargs}
+    if not (0.0 <= args.finetune_gae_lambda <= 1.0):
+        raise ValueError(f"finetune_gae_lambda must be in [0, 1], got {args.finetune_gae_lambda!r}")
+    override = {"learning_rate": lr, "clip_range": args.finetune_clip, "policy_kwargs": policy_kwargs,
+                "gae_lambda": args.finetune_gae_lambda}
     if args.finetune_target_kl > 0:
         override["target_kl"] = args.finetune_target_kl
     pretrain = make_pretrain(args)

@@ -101,6 +101,8 @@ def _recipe(args: dict) -> str:
             f"{'noisy' if noisy else 'noise-free'} episodes, lr {a['finetune_lr']:g}, log std {a['finetune_log_std']:g}")
     if a.get("finetune_target_kl", 0.01) != 0.01:
         text += f", target_kl {a['finetune_target_kl']:g}"
+    if a.get("finetune_gae_lambda", 0.95) != 0.95:
+        text += f", GAE λ {a['finetune_gae_lambda']:g}"
     if not a.get("init_from"):
         return text
     run = Path(a["init_from"])  # the source run directory, or its agent_init.zip
@@ -121,7 +123,7 @@ def _wall(summary_file: Path) -> str:
 
 def recipe_table(directory: str | Path) -> str:
     """One row per run of ``directory/index.json``'s sets and seeds: its recipe (:func:`_recipe`), and the
-    held-out validation cost (``train.select``: mean and median over 20 targets x 3 noisy trials) of the
+    held-out validation cost (``train.select``: mean and median over its validation episodes, e.g. 50 targets x 3 noisy trials) of the
     imitation, the selected candidate (and its decisions) and the last one."""
     directory = Path(directory)
     index = json.loads((directory / "index.json").read_text())
