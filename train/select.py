@@ -1,6 +1,6 @@
 """Pick a run's agent by its cost on held-out validation targets, never on the paper's test targets.
 
-    python -m train.select runs/WamReach4-v0__guided__1 [--n-targets 20] [--trials 3] [--seed 123]
+    python -m train.select runs/WamReach4-v0__guided__1 [--n-targets 50] [--trials 3] [--seed 123]
 
 Candidates: ``agent_bc.zip`` (if any), every ``checkpoints/agent_<n>_steps.zip`` and ``agent.zip``. Each runs
 ``--trials`` noisy episodes (the reproduction's trial variation,
@@ -18,13 +18,13 @@ from __future__ import annotations
 
 import argparse
 import json
-import re
 from pathlib import Path
 
 import numpy as np
 
 from train.common import PAPER_TARGETS
 from train.evaluate import run_episode
+from wam_ofc_gym.rl_agents import checkpoint_decisions
 
 
 def validation_targets(n: int, seed: int) -> list[np.ndarray]:
@@ -48,12 +48,6 @@ def validation_episodes(n_targets: int, trials: int, seed: int) -> list[tuple[np
     return [(t, seeds[i * trials + j]) for i, t in enumerate(targets) for j in range(trials)]
 
 
-def checkpoint_decisions(name: str) -> int | None:
-    """The decisions of a checkpoint file name (``agent_300000_steps.zip`` -> 300000); ``None`` for another file."""
-    found = re.findall(r"_(\d+)_steps", name)
-    return int(found[0]) if found else None
-
-
 def checkpoints(run: Path) -> list[Path]:
     """The run's ``checkpoints/agent_<n>_steps.zip`` files by step."""
     return sorted((run / "checkpoints").glob("agent_*_steps.zip"), key=lambda p: checkpoint_decisions(p.name))
@@ -75,7 +69,9 @@ def main(argv=None) -> dict:
 
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("run", help="run directory written by train/*.py")
-    p.add_argument("--n-targets", type=int, default=20, help="validation targets (default 20)")
+    p.add_argument("--n-targets", type=int, default=50,
+                   help="validation targets (default 50: with 20, an agent's failures on a part of the box the set "
+                        "missed went unseen)")
     p.add_argument("--trials", type=int, default=3,
                    help="noisy episodes per validation target (default 3; 0: one noise-free episode each)")
     p.add_argument("--seed", type=int, default=123, help="seed of the validation targets and trials (default 123)")

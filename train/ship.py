@@ -23,7 +23,8 @@ from pathlib import Path
 
 import numpy as np
 
-from train.select import checkpoint_decisions, checkpoints
+from train.select import checkpoints
+from wam_ofc_gym.rl_agents import checkpoint_decisions
 
 #: Largest agent file shipped in the repository, bytes.
 MAX_AGENT_BYTES = 2 * 1024 * 1024

@@ -15,6 +15,8 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+from .rl_agents import checkpoint_decisions
+
 __all__ = ["RL_ABLATION_RESULTS", "RL_RECIPE_DIR", "RL_RESULTS", "agents_table", "load_agent_records", "recipe_table",
            "rl_table"]
 
@@ -137,10 +139,10 @@ def recipe_table(directory: str | Path) -> str:
             rows = sel["candidates"]
             chosen = next(c for c in rows if c["file"] == sel["selected"])
             first, last = rows[0], rows[-1]
-            steps = chosen["file"].split("_")[1] if "_steps" in chosen["file"] else "0"
+            steps = checkpoint_decisions(chosen["file"]) or 0
             out.append(f"| `{name}` | {seed} | {_recipe(args)} | {first['validation_mean_cost']:.0f} / "
                        f"**{chosen['validation_mean_cost']:.0f}** / {last['validation_mean_cost']:.0f} | "
                        f"{first['validation_median_cost']:.0f} / {chosen['validation_median_cost']:.0f} / "
-                       f"{last['validation_median_cost']:.0f} | {int(steps) / 1e3:.0f}k | "
+                       f"{last['validation_median_cost']:.0f} | {steps / 1e3:.0f}k | "
                        f"{_wall(directory / f'{name}__s{seed}.summary.json')} |")
     return "\n".join(out)

@@ -3,7 +3,15 @@
 from __future__ import annotations
 
 import os
+import re
 from pathlib import Path
+
+
+def checkpoint_decisions(name: str) -> int | None:
+    """The agent decisions of a training checkpoint's file name (``agent_300000_steps.zip`` or
+    ``checkpoints/agent_300000_steps.zip`` -> 300000); ``None`` for any other file (``agent_bc.zip``, ``agent.zip``)."""
+    found = re.findall(r"_(\d+)_steps", name)
+    return int(found[0]) if found else None
 
 
 def rl_controller_name(path: str | os.PathLike) -> str:
