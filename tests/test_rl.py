@@ -336,6 +336,13 @@ def test_select_by_validation_targets(trained, tmp_path):
         validation_targets(0, 0)
     saved = json.loads((work / "selection.json").read_text())
     assert saved["validation_trials"] == 3 and len(saved["candidates"]) == 3
+    for c in saved["candidates"]:  # per-episode costs kept, and they are what the mean was taken over
+        assert len(c["validation_costs"]) == 2 * 3
+        assert abs(np.mean(c["validation_costs"]) - c["validation_mean_cost"]) <= 0.01
+    from train.select import validation_episodes
+
+    small, large = validation_episodes(2, 3, 9), validation_episodes(5, 3, 9)  # the larger set extends the smaller
+    assert all(np.array_equal(a[0], b[0]) and a[1] == b[1] for a, b in zip(small, large[:6]))
 
 
 def test_select_scores_noisy_trials_with_fixed_seeds(trained):

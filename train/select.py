@@ -9,7 +9,10 @@ targets drawn (seeded) from the training box :data:`~wam_ofc_gym.tasks.RANDOM_TA
 noise-free episode each, the earlier rule). The README's table scores noisy trials, and an agent can be good
 noise-free yet fragile under the trial noise, so the selection scores the same kind of episode. The candidate
 with the lowest mean total cost is copied to
-``<run>/agent_selected.zip`` with its sidecar. One JSON line per candidate, then the choice. The paper's
+``<run>/agent_selected.zip`` with its sidecar. One JSON line per candidate, then the choice; ``selection.json``
+also keeps each candidate's per-episode costs (``validation_costs``, target-major). A larger ``--n-targets``
+with the same seed extends the smaller set: its first ``n`` targets and their trial seeds are the smaller
+set's, so a selection on 20 targets can be recomputed from one on 50. The paper's
 targets are evaluated too, for information only; SB3's ``best_model.zip`` of the run was picked *on* the
 paper's targets by ``EvalCallback`` and is therefore an optimistic number.
 """
@@ -92,8 +95,9 @@ def main(argv=None) -> dict:
                      "validation_median_cost": round(float(np.median(val)), 2),
                      "validation_max_cost": round(float(np.max(val)), 2),
                      "paper_mean_cost": round(float(np.mean(paper)), 2),
-                     "paper_costs": dict(zip(PAPER_TARGETS, (round(float(c), 2) for c in paper)))})
-        print(json.dumps(rows[-1]), flush=True)
+                     "paper_costs": dict(zip(PAPER_TARGETS, (round(float(c), 2) for c in paper))),
+                     "validation_costs": [round(float(c), 2) for c in val]})  # episode order: target-major
+        print(json.dumps({k: v for k, v in rows[-1].items() if k != "validation_costs"}), flush=True)
     best = min(rows, key=lambda r: r["validation_mean_cost"])
     src = run / best["file"]
     dst = run / "agent_selected.zip"
