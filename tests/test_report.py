@@ -111,7 +111,7 @@ def test_parallel_why_from_job_times_and_the_overhead_bench():
 def test_recipe_table_reads_the_selection_and_the_recipe_of_each_run(tmp_path):
     """recipe_table: one row per set (index order) and seed, the recipe from the run's resolved arguments (a run
     made before --target-design / --trial-noise existed reads as uniform targets and noise-free PPO), the held-out
-    mean and median of the imitation, the selected candidate (bold) and the last, the selected decisions and the
+    episodes it was scored on ("-" for a selection that did not record them), the held-out mean and median of the imitation, the selected candidate (bold) and the last, the selected decisions and the
     wall times of the run's summary.json."""
     from wam_ofc_gym.report_rl import recipe_table
 
@@ -119,24 +119,25 @@ def test_recipe_table_reads_the_selection_and_the_recipe_of_each_run(tmp_path):
         return {"file": name, "validation_mean_cost": mean, "validation_median_cost": median}
 
     (tmp_path / "index.json").write_text(json.dumps({"sets": ["new", "old"]}))
-    for name, args, sel in (
-            ("old", {"args": {"total_timesteps": 1200000, "finetune_lr": 3e-5, "finetune_log_std": -3.0}},
+    for name, episodes, args, sel in (
+            ("old", {}, {"args": {"total_timesteps": 1200000, "finetune_lr": 3e-5, "finetune_log_std": -3.0}},
              "checkpoints/agent_800000_steps.zip"),
-            ("new", {"args": {"total_timesteps": 400000, "finetune_lr": 1e-5, "finetune_log_std": -4.0,
-                              "target_design": "sobol", "trial_noise": True, "finetune_gae_lambda": 1.0, "init_from": "/x/base/run/agent_init.zip"},
-                     "env": {"trial_noise": True}},
+            ("new", {"validation_targets": 50, "validation_trials": 3},
+             {"args": {"total_timesteps": 400000, "finetune_lr": 1e-5, "finetune_log_std": -4.0, "target_design": "sobol",
+                       "trial_noise": True, "finetune_gae_lambda": 1.0, "init_from": "/x/base/run/agent_init.zip"},
+              "env": {"trial_noise": True}},
              "agent_bc.zip")):
         (tmp_path / f"{name}__s2.args.json").write_text(json.dumps(args))
-        (tmp_path / f"{name}__s2.selection.json").write_text(json.dumps({"selected": sel, "candidates": [
+        (tmp_path / f"{name}__s2.selection.json").write_text(json.dumps({"selected": sel, **episodes, "candidates": [
             cand("agent_bc.zip", 900.4, 120.2), cand("checkpoints/agent_800000_steps.zip", 150.6, 118.0),
             cand("agent.zip", 210.0, 160.4)]}))
     (tmp_path / "old__s2.summary.json").write_text(json.dumps(
         {"wall_time_s": 1500.0, "loadavg_1min": 2.5, "pretrain": {"wall_time_s": 1710.0}}))
     rows = recipe_table(tmp_path).splitlines()[2:]
     assert len(rows) == 2 and rows[0].startswith("| `new` | 2 |") and rows[1].startswith("| `old` | 2 |")
-    assert "| sobol targets; PPO 400k on noisy episodes, lr 1e-05, log std -4, GAE λ 1; fine-tuned from `base`'s imitation |" \
-        in rows[0], rows[0]
+    assert ("| sobol targets; PPO 400k on noisy episodes, lr 1e-05, log std -4, GAE λ 1; fine-tuned from `base`'s "
+            "imitation | 50 × 3 |") in rows[0], rows[0]
     assert "| 900 / **900** / 210 | 120 / 120 / 160 | 0k |" in rows[0], rows[0]
-    assert ("| uniform targets; PPO 1200k on noise-free episodes, lr 3e-05, log std -3 | 900 / **151** / 210 | "
+    assert ("| uniform targets; PPO 1200k on noise-free episodes, lr 3e-05, log std -3 | - | 900 / **151** / 210 | "
             "120 / 118 / 160 | 800k | 28.5 + 25.0 min (2.5) |") in rows[1], rows[1]
     assert rows[0].endswith("| 0k | - |"), rows[0]  # no summary.json: no wall time

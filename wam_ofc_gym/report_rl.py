@@ -129,8 +129,9 @@ def recipe_table(directory: str | Path) -> str:
     imitation, the selected candidate (and its decisions) and the last one."""
     directory = Path(directory)
     index = json.loads((directory / "index.json").read_text())
-    out = ["| set | seed | recipe | held-out mean: imitation / selected / last | median: imitation / selected / last "
-           "| selected at | wall time: imitation + PPO (1-min load) |", "|---|---|---|---|---|---|---|"]
+    out = ["| set | seed | recipe | held-out episodes | held-out mean: imitation / selected / last "
+           "| median: imitation / selected / last | selected at | wall time: imitation + PPO (1-min load) |",
+           "|---|---|---|---|---|---|---|---|"]
     for name in index["sets"]:
         for sel_file in sorted(directory.glob(f"{name}__s*.selection.json")):
             seed = sel_file.name[len(name) + 3:].split(".")[0]
@@ -140,7 +141,8 @@ def recipe_table(directory: str | Path) -> str:
             chosen = next(c for c in rows if c["file"] == sel["selected"])
             first, last = rows[0], rows[-1]
             steps = checkpoint_decisions(chosen["file"]) or 0
-            out.append(f"| `{name}` | {seed} | {_recipe(args)} | {first['validation_mean_cost']:.0f} / "
+            episodes = f"{sel['validation_targets']} × {sel['validation_trials']}" if "validation_targets" in sel else "-"
+            out.append(f"| `{name}` | {seed} | {_recipe(args)} | {episodes} | {first['validation_mean_cost']:.0f} / "
                        f"**{chosen['validation_mean_cost']:.0f}** / {last['validation_mean_cost']:.0f} | "
                        f"{first['validation_median_cost']:.0f} / {chosen['validation_median_cost']:.0f} / "
                        f"{last['validation_median_cost']:.0f} | {steps / 1e3:.0f}k | "
