@@ -138,6 +138,6 @@ def test_recipe_table_reads_the_selection_and_the_recipe_of_each_run(tmp_path):
     assert ("| sobol targets; PPO 400k on noisy episodes, lr 1e-05, log std -4, GAE λ 1; fine-tuned from `base`'s "
             "imitation | 50 × 3 |") in rows[0], rows[0]
     assert "| 900 / **900** / 210 | 120 / 120 / 160 | 0k |" in rows[0], rows[0]
-    assert ("| uniform targets; PPO 1200k on noise-free episodes, lr 3e-05, log std -3 | - | 900 / **151** / 210 | "
+    assert ("| uniform targets; PPO 1200k on noise-free episodes, lr 3e-05, log std -3, GAE λ 0.95 | - | 900 / **151** / 210 | "
             "120 / 118 / 160 | 800k | 28.5 + 25.0 min (2.5) |") in rows[1], rows[1]
     assert rows[0].endswith("| 0k | - |"), rows[0]  # no summary.json: no wall time

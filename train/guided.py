@@ -119,10 +119,11 @@ class Args(TrainArgs):
     """PPO clip range for fine-tuning"""
     finetune_target_kl: float = 0.01
     """PPO's target_kl for fine-tuning: stop an update's epochs once the KL divergence passes 1.5x this (0: off)"""
-    finetune_gae_lambda: float = 0.95
-    """PPO's GAE lambda for fine-tuning, in [0, 1]: 1 gives Monte-Carlo advantages (returns-to-go minus the
-    critic), unbiased however far the critic, fitted to the deterministic imitation's returns, is from the
-    stochastic policy's; below 1 trades that bias for variance"""
+    finetune_gae_lambda: float = 1.0
+    """PPO's GAE lambda for fine-tuning, in [0, 1]: 1 (Monte-Carlo advantages, returns-to-go minus the critic)
+    is unbiased however far the critic, fitted to the deterministic imitation's returns and learning at PPO's
+    small rate, is from the stochastic policy's returns; with 0.95 (hyperparams.yml's, the recipe before) the
+    held-out median cost rose through fine-tuning for every seed, with 1 it stays flat"""
     finetune_kl_coef: float = 0.0
     """weight β of the penalty β·KL(π ‖ π_imitation) in PPO's loss, nats per state (train/anchor.py; 0: plain PPO)"""
     init_from: str | None = None

@@ -103,8 +103,7 @@ def _recipe(args: dict) -> str:
             f"{'noisy' if noisy else 'noise-free'} episodes, lr {a['finetune_lr']:g}, log std {a['finetune_log_std']:g}")
     if a.get("finetune_target_kl", 0.01) != 0.01:
         text += f", target_kl {a['finetune_target_kl']:g}"
-    if a.get("finetune_gae_lambda", 0.95) != 0.95:
-        text += f", GAE λ {a['finetune_gae_lambda']:g}"
+    text += f", GAE λ {a.get('finetune_gae_lambda', 0.95):g}"  # runs before the flag had hyperparams.yml's 0.95
     if not a.get("init_from"):
         return text
     run = Path(a["init_from"])  # the source run directory, or its agent_init.zip
