@@ -124,8 +124,9 @@ def _wall(summary_file: Path) -> str:
 
 def recipe_table(directory: str | Path) -> str:
     """One row per run of ``directory/index.json``'s sets and seeds: its recipe (:func:`_recipe`), and the
-    held-out validation cost (``train.select``: mean and median over its validation episodes, e.g. 50 targets x 3 noisy trials) of the
-    imitation, the selected candidate (and its decisions) and the last one."""
+    held-out validation cost (``train.select``: mean and median over its validation episodes, e.g. 50 targets x
+    3 noisy trials, given in their own column) of the imitation, the selected candidate (and its decisions) and the
+    last one."""
     directory = Path(directory)
     index = json.loads((directory / "index.json").read_text())
     out = ["| set | seed | recipe | held-out episodes | held-out mean: imitation / selected / last "
