@@ -123,8 +123,9 @@ def test_recipe_table_reads_the_selection_and_the_recipe_of_each_run(tmp_path):
             ("old", {}, {"args": {"total_timesteps": 1200000, "finetune_lr": 3e-5, "finetune_log_std": -3.0}},
              "checkpoints/agent_800000_steps.zip"),
             ("new", {"validation_targets": 50, "validation_trials": 3},
-             {"args": {"total_timesteps": 400000, "finetune_lr": 1e-5, "finetune_log_std": -4.0, "target_design": "sobol",
-                       "trial_noise": True, "finetune_gae_lambda": 1.0, "init_from": "/x/base/run/agent_init.zip"},
+             {"args": {"n_targets": 128, "total_timesteps": 400000, "finetune_lr": 1e-5, "finetune_log_std": -4.0,
+                       "target_design": "sobol", "trial_noise": True, "finetune_gae_lambda": 1.0,
+                       "init_from": "/x/base/run/agent_init.zip"},
               "env": {"trial_noise": True}},
              "agent_bc.zip")):
         (tmp_path / f"{name}__s2.args.json").write_text(json.dumps(args))
@@ -135,9 +136,9 @@ def test_recipe_table_reads_the_selection_and_the_recipe_of_each_run(tmp_path):
         {"wall_time_s": 1500.0, "loadavg_1min": 2.5, "pretrain": {"wall_time_s": 1710.0}}))
     rows = recipe_table(tmp_path).splitlines()[2:]
     assert len(rows) == 2 and rows[0].startswith("| `new` | 2 |") and rows[1].startswith("| `old` | 2 |")
-    assert ("| sobol targets; PPO 400k on noisy episodes, lr 1e-05, log std -4, GAE λ 1; fine-tuned from `base`'s "
+    assert ("| 128 sobol targets; PPO 400k on noisy episodes, lr 1e-05, log std -4, GAE λ 1; fine-tuned from `base`'s "
             "imitation | 50 × 3 |") in rows[0], rows[0]
     assert "| 900 / **900** / 210 | 120 / 120 / 160 | 0k |" in rows[0], rows[0]
-    assert ("| uniform targets; PPO 1200k on noise-free episodes, lr 3e-05, log std -3, GAE λ 0.95 | - | 900 / **151** / 210 | "
+    assert ("| 64 uniform targets; PPO 1200k on noise-free episodes, lr 3e-05, log std -3, GAE λ 0.95 | - | 900 / **151** / 210 | "
             "120 / 118 / 160 | 800k | 28.5 + 25.0 min (2.5) |") in rows[1], rows[1]
     assert rows[0].endswith("| 0k | - |"), rows[0]  # no summary.json: no wall time

@@ -99,7 +99,7 @@ def _recipe(args: dict) -> str:
     older runs take the values those runs had: independent target draws, noise-free PPO episodes)."""
     a = args["args"]
     noisy = args.get("env", {}).get("trial_noise", False)  # the resolved value (flag or hyperparams.yml)
-    text = (f"{a.get('target_design') or 'uniform'} targets; PPO {a['total_timesteps'] / 1e3:.0f}k on "
+    text = (f"{a.get('n_targets', 64)} {a.get('target_design') or 'uniform'} targets; PPO {a['total_timesteps'] / 1e3:.0f}k on "
             f"{'noisy' if noisy else 'noise-free'} episodes, lr {a['finetune_lr']:g}, log std {a['finetune_log_std']:g}")
     if a.get("finetune_target_kl", 0.01) != 0.01:
         text += f", target_kl {a['finetune_target_kl']:g}"
