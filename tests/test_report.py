@@ -111,8 +111,9 @@ def test_parallel_why_from_job_times_and_the_overhead_bench():
 def test_recipe_table_reads_the_selection_and_the_recipe_of_each_run(tmp_path):
     """recipe_table: one row per set (index order) and seed, the recipe from the run's resolved arguments (a run
     made before --target-design / --trial-noise existed reads as uniform targets and noise-free PPO), the held-out
-    episodes it was scored on ("-" for a selection that did not record them), the held-out mean and median of the imitation, the selected candidate (bold) and the last, the selected decisions and the
-    wall times of the run's summary.json."""
+    episodes it was scored on ("-" for a selection that did not record them), the held-out mean and median of the
+    imitation, the selected candidate (bold) and the last, the selected decisions and the wall times of the run's
+    summary.json."""
     from wam_ofc_gym.report_rl import recipe_table
 
     def cand(name, mean, median):
@@ -139,6 +140,6 @@ def test_recipe_table_reads_the_selection_and_the_recipe_of_each_run(tmp_path):
     assert ("| 128 sobol targets; PPO 400k on noisy episodes, lr 1e-05, log std -4, GAE λ 1; fine-tuned from `base`'s "
             "imitation | 50 × 3 |") in rows[0], rows[0]
     assert "| 900 / **900** / 210 | 120 / 120 / 160 | 0k |" in rows[0], rows[0]
-    assert ("| 64 uniform targets; PPO 1200k on noise-free episodes, lr 3e-05, log std -3, GAE λ 0.95 | - | 900 / **151** / 210 | "
-            "120 / 118 / 160 | 800k | 28.5 + 25.0 min (2.5) |") in rows[1], rows[1]
+    assert ("| 64 uniform targets; PPO 1200k on noise-free episodes, lr 3e-05, log std -3, GAE λ 0.95 | - | "
+            "900 / **151** / 210 | 120 / 118 / 160 | 800k | 28.5 + 25.0 min (2.5) |") in rows[1], rows[1]
     assert rows[0].endswith("| 0k | - |"), rows[0]  # no summary.json: no wall time

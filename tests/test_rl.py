@@ -454,14 +454,12 @@ def test_ship_takes_the_imitation_time_of_an_init_from_run_from_its_source(tmp_p
     """train.ship.imitation_wall_time: a run's own imitation time; for an ``--init-from`` run (whose own
     ``wall_time_s`` is the loading only) the recorded source time, else the source run's ``pretrain.json``,
     else None."""
-    import json as _json
-
     from train.ship import imitation_wall_time
 
     assert imitation_wall_time({"wall_time_s": 1700.0}) == 1700.0
     src = tmp_path / "src"
     src.mkdir()
-    (src / "pretrain.json").write_text(_json.dumps({"wall_time_s": 1675.5}))
+    (src / "pretrain.json").write_text(json.dumps({"wall_time_s": 1675.5}))
     init = str(src / "agent_init.zip")
     assert imitation_wall_time({"wall_time_s": 0.1, "init_from": init, "imitation_wall_time_s": 1600.0}) == 1600.0
     assert imitation_wall_time({"wall_time_s": 0.1, "init_from": init}) == 1675.5

@@ -278,7 +278,8 @@ def _pretrain_from(source: Path, log_std: float):
                 shutil.copyfile(path.parent / name, run / name)
                 spec.save(run / name)
         # train() replaces wall_time_s by this run's (loading only); the imitation's own stays beside it
-        return {**pre, "init_from": str(path), "imitation_wall_time_s": pre.get("imitation_wall_time_s", pre.get("wall_time_s"))}
+        return {**pre, "init_from": str(path),
+                "imitation_wall_time_s": pre.get("imitation_wall_time_s", pre.get("wall_time_s"))}
 
     return pretrain
 
@@ -296,6 +297,8 @@ def main(argv: list[str] | None = None, args: Args | None = None):
 
     if args.target_design not in TARGET_DESIGNS:
         raise ValueError(f"target_design must be one of {list(TARGET_DESIGNS)}, got {args.target_design!r}")
+    if not (0.0 <= args.finetune_gae_lambda <= 1.0):
+        raise ValueError(f"finetune_gae_lambda must be in [0, 1], got {args.finetune_gae_lambda!r}")
     # ALGO LOGIC: PPO from hyperparams.yml, with the fine-tuning overrides
     policy_kwargs = load_hyperparams(args.hyperparams, args.env_id, "ppo").get("algo", {}).get("policy_kwargs", {})
     policy_kwargs = {**policy_kwargs, "activation_fn": getattr(torch.nn, ACTIVATIONS[args.activation])}
@@ -310,8 +313,6 @@ def main(argv: list[str] | None = None, args: Args | None = None):
         from stable_baselines3.common.utils import LinearSchedule
 
         lr = LinearSchedule(args.finetune_lr, args.finetune_lr_final, 1.0)  # over the whole total_timesteps
-    if not (0.0 <= args.finetune_gae_lambda <= 1.0):
-        raise ValueError(f"finetune_gae_lambda must be in [0, 1], got {args.finetune_gae_lambda!r}")
     override = {"learning_rate": lr, "clip_range": args.finetune_clip, "policy_kwargs": policy_kwargs,
                 "gae_lambda": args.finetune_gae_lambda}
     if args.finetune_target_kl > 0:

@@ -96,11 +96,13 @@ def agents_table(records: list[dict]) -> str:
 
 def _recipe(args: dict) -> str:
     """A guided run's recipe from its ``args.json`` (its arguments and resolved env settings; flags absent from
-    older runs take the values those runs had: independent target draws, noise-free PPO episodes)."""
+    older runs take the values those runs had: 64 independently drawn targets, noise-free PPO episodes, GAE
+    λ 0.95)."""
     a = args["args"]
     noisy = args.get("env", {}).get("trial_noise", False)  # the resolved value (flag or hyperparams.yml)
-    text = (f"{a.get('n_targets', 64)} {a.get('target_design') or 'uniform'} targets; PPO {a['total_timesteps'] / 1e3:.0f}k on "
-            f"{'noisy' if noisy else 'noise-free'} episodes, lr {a['finetune_lr']:g}, log std {a['finetune_log_std']:g}")
+    text = (f"{a.get('n_targets', 64)} {a.get('target_design') or 'uniform'} targets; "
+            f"PPO {a['total_timesteps'] / 1e3:.0f}k on {'noisy' if noisy else 'noise-free'} episodes, "
+            f"lr {a['finetune_lr']:g}, log std {a['finetune_log_std']:g}")
     if a.get("finetune_target_kl", 0.01) != 0.01:
         text += f", target_kl {a['finetune_target_kl']:g}"
     text += f", GAE λ {a.get('finetune_gae_lambda', 0.95):g}"  # runs before the flag had hyperparams.yml's 0.95
@@ -141,7 +143,8 @@ def recipe_table(directory: str | Path) -> str:
             chosen = next(c for c in rows if c["file"] == sel["selected"])
             first, last = rows[0], rows[-1]
             steps = checkpoint_decisions(chosen["file"]) or 0
-            episodes = f"{sel['validation_targets']} × {sel['validation_trials']}" if "validation_targets" in sel else "-"
+            episodes = (f"{sel['validation_targets']} × {sel['validation_trials']}" if "validation_targets" in sel
+                        else "-")
             out.append(f"| `{name}` | {seed} | {_recipe(args)} | {episodes} | {first['validation_mean_cost']:.0f} / "
                        f"**{chosen['validation_mean_cost']:.0f}** / {last['validation_mean_cost']:.0f} | "
                        f"{first['validation_median_cost']:.0f} / {chosen['validation_median_cost']:.0f} / "
