@@ -464,3 +464,46 @@ def test_ship_takes_the_imitation_time_of_an_init_from_run_from_its_source(tmp_p
     assert imitation_wall_time({"wall_time_s": 0.1, "init_from": init, "imitation_wall_time_s": 1600.0}) == 1600.0
     assert imitation_wall_time({"wall_time_s": 0.1, "init_from": init}) == 1675.5
     assert imitation_wall_time({"wall_time_s": 0.1, "init_from": str(tmp_path / "gone" / "agent_init.zip")}) is None
+
+
+def test_hard_targets_are_where_the_student_fails():
+    """train.guided._add_hard_targets: the student is scored on fresh training-box targets (one perturbed episode
+    each, Teacher.student_costs: the same seeds give the same costs), the costliest join the teacher's set with
+    their own plans, which then reach them far more cheaply than the student did; rollouts(first=...) runs only
+    the added targets; adding past the teacher's reserve is a ValueError naming the argument."""
+    from train.guided import Teacher, _add_hard_targets
+    from wam_ofc_gym.tasks import RANDOM_TARGET_BOX, random_positions
+
+    spec = RLEnvSpec(env_id="WamReach4-v0", frame_skip=10, gravity_compensated=True, torque_limit=15.0)
+    teacher = Teacher(spec, 1, np.random.default_rng(3), workers=0, reserve=2)
+
+    def hold(obs):  # the agent's zero action: hold against gravity, a student that never reaches
+        return np.zeros(4)
+
+    record = _add_hard_targets(teacher, hold, 2, 5, np.random.default_rng(11))
+    rng = np.random.default_rng(11)  # the same draws, scored again
+    cand = random_positions(5, rng)
+    costs = teacher.student_costs(hold, cand, [int(s) for s in rng.integers(2**31, size=5)])
+    worst = np.argsort(costs)[::-1][:2]
+    assert record["hard_added"] == 2 and record["hard_added_costs"] == [round(float(c), 1) for c in costs[worst]]
+    assert teacher.targets.shape == (3, 3) and len(teacher.plans) == len(teacher.plan_costs) == 3
+    np.testing.assert_array_equal(teacher.targets[1:], cand[worst])
+    assert np.all((cand >= RANDOM_TARGET_BOX[:, 0]) & (cand <= RANDOM_TARGET_BOX[:, 1]))
+    obs, lab, cost = teacher.rollouts(None, 1, np.random.default_rng(5), 0.0, first=1)
+    assert obs.shape[0] == lab.shape[0] == 2 * 80
+    assert cost < 0.2 * costs[worst].mean(), (cost, costs[worst])  # the teacher's plans reach the added targets
+    assert max(record["hard_plan_costs"]) < 0.2 * min(record["hard_added_costs"])
+    with pytest.raises(ValueError, match="targets: the teacher has room for 0 more"):
+        teacher.add_targets(cand[:1])
+
+
+def test_guided_rejects_negative_hard_targets(tmp_path):
+    """--hard-targets < 0, or fewer --hard-candidates than --hard-targets, is a ValueError naming both, before any
+    run directory or plan is made."""
+    from train.guided import main
+
+    with pytest.raises(ValueError, match="hard_targets must be >= 0 and hard_candidates >= max"):
+        main(["--hard-targets", "-1", "--run-dir", str(tmp_path)])
+    with pytest.raises(ValueError, match="hard_candidates"):
+        main(["--hard-targets", "9", "--hard-candidates", "8", "--run-dir", str(tmp_path)])
+    assert list(tmp_path.iterdir()) == []

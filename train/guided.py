@@ -23,10 +23,14 @@ Koltun, ICML 2013):
    :func:`~wam_ofc_gym.rollout.trial_perturbations` and, in rollouts of the student, Gaussian action noise,
    so the data cover the states around the reaches. ``--augment M`` adds M labelled copies of every visited
    state with (q, q̇) moved at random: the teacher's feedback law there, so the student is shown the gains L_k
-   and not only the path (default 0). The policy's mean action is fitted to the aggregated labels by mean
-   squared error (in the agent's [-1, 1] units): ``--bc-steps`` Adam steps per round with the learning rate
-   annealed to 0, in ReLU networks (``--activation``). (The earlier recipe, tanh networks and 30 passes per round,
-   imitated the teacher worse: ``python -m train.select RUN`` prints the imitation's held-out cost.)
+   and not only the path (default 0). ``--hard-targets M`` grows the target set where the student fails:
+   before each round r >= 1 the student runs one perturbed episode to each of ``--hard-candidates`` fresh
+   targets of the training box (its own seeded stream, never the paper's targets or ``train.select``'s), the
+   teacher plans the M costliest, and they join the set with teacher rollouts of their own. The policy's mean
+   action is fitted to the aggregated labels by mean squared error (in the agent's [-1, 1] units):
+   ``--bc-steps`` Adam steps per round with the learning rate annealed to 0, in ReLU networks
+   (``--activation``). (The earlier recipe, tanh networks and 30 passes per round, imitated the teacher worse:
+   ``python -m train.select RUN`` prints the imitation's held-out cost.)
 3. **Critic.** The value network is fitted to Monte-Carlo returns of the imitating policy under the training
    reward, so that PPO's first updates do not follow a random critic.
 4. **RL.** PPO (``ppo`` entry of hyperparams.yml, with ``--finetune-*`` overrides) fine-tunes on the
@@ -93,6 +97,13 @@ class Args(TrainArgs):
     """largest std of the joint-angle offsets of --augment, rad"""
     augment_qd_std: float = 0.3
     """largest std of the joint-speed offsets of --augment, rad/s"""
+    hard_targets: int = 0
+    """targets added to the teacher's set before each DAgger round r >= 1 where the student fails: the student
+    runs one episode (trial perturbations, no action noise) to each of --hard-candidates fresh targets drawn
+    from the training box, and the teacher plans the --hard-targets costliest of them, which join the set
+    (their first episodes are the teacher's own); 0: off"""
+    hard_candidates: int = 128
+    """fresh training-box targets the student is scored on before each round of --hard-targets"""
     bc_steps: int = 20000
     """Adam minibatch steps of the imitation fit per round, over the data aggregated so far (on 64 targets'
     first round about 500 passes, on eight rounds' data about 60)"""
@@ -176,8 +187,9 @@ def make_pretrain(args: Args):
 
         rng = np.random.default_rng(args.seed)
         t0 = time.time()
-        teacher = Teacher(spec, args.n_targets, rng, **where, refine=args.teacher_refine, design=args.target_design)
-        targets = teacher.targets
+        reserve = args.hard_targets * max(0, args.dagger_rounds - 1)
+        teacher = Teacher(spec, args.n_targets, rng, **where, refine=args.teacher_refine, design=args.target_design,
+                          reserve=reserve)
         t_plan = time.time() - t0
         costs = np.array(teacher.plan_costs)
         print(json.dumps({"teacher": {"plan_time_s": round(t_plan, 1), "plan_cost_median": round(float(np.median(costs)), 2),
@@ -192,10 +204,18 @@ def make_pretrain(args: Args):
 
         actor = list(policy.mlp_extractor.policy_net.parameters()) + list(policy.action_net.parameters())
         data_o, data_a, rounds = [], [], []
+        hard_rng = np.random.default_rng([args.seed, HARD_STREAM])  # its own stream: off, the run is unchanged
+        augment = (args.augment, (args.augment_q_std, args.augment_qd_std))
         for r in range(args.dagger_rounds):
+            hard = {}
+            if r >= 1 and args.hard_targets > 0:
+                first = len(teacher.targets)
+                hard = _add_hard_targets(teacher, student, args.hard_targets, args.hard_candidates, hard_rng)
+                o, a, _ = teacher.rollouts(None, args.episodes_per_target, rng, 0.0, 1.0, *augment, first=first)
+                data_o.append(o)
+                data_a.append(a)
             o, a, cost = teacher.rollouts(None if r == 0 else student, args.episodes_per_target, rng,
-                                          args.action_noise, args.dagger_beta ** r, args.augment,
-                                          (args.augment_q_std, args.augment_qd_std))
+                                          args.action_noise, args.dagger_beta ** r, *augment)
             data_o.append(o)
             data_a.append(a)
             O = torch.as_tensor(np.concatenate(data_o), dtype=torch.float32)
@@ -207,7 +227,7 @@ def make_pretrain(args: Args):
 
             loss = _fit(actor, bc_loss, len(O), args.bc_steps, args.bc_batch, args.bc_lr, args.seed + r, cosine=True)
             rounds.append({"round": r, "rollout": "teacher" if r == 0 else "student", "rollout_mean_cost": round(cost, 1),
-                           "samples": int(len(O)), "bc_mse": loss})
+                           "samples": int(len(O)), "bc_mse": loss, **hard})
             print(json.dumps({"dagger": rounds[-1]}), flush=True)
 
         with torch.no_grad():
@@ -221,7 +241,7 @@ def make_pretrain(args: Args):
             env = spec.make_env(monitor=False, scale_reward=True)
             obs_c, ret_c = [], []
             for e in range(args.critic_episodes):
-                t = targets[e % len(targets)]
+                t = teacher.targets[e % len(teacher.targets)]
                 obs, _ = env.reset(seed=int(rng.integers(2**31)), options={"target": t})
                 ep_o, ep_r, done = [], [], False
                 while not done:
@@ -240,11 +260,33 @@ def make_pretrain(args: Args):
             critic = _fit(vparams, v_loss, len(Oc), 50 * -(-len(Oc) // args.bc_batch), args.bc_batch, 1e-3, args.seed)
         model.save(run / "agent_init.zip")  # PPO's starting point (--init-from)
         spec.save(run / "agent_init.zip")
-        return {"targets": targets.round(6).tolist(), "plan_time_s": round(t_plan, 1), "replanned": teacher.replanned,
+        return {"targets": teacher.targets.round(6).tolist(), "plan_time_s": round(t_plan, 1), "replanned": teacher.replanned,
                 "plan_cost_mean": round(float(np.mean(teacher.plan_costs)), 2), "dagger": rounds,
                 "critic_mse": critic}
 
     return pretrain
+
+
+#: Second seed word of the generator of ``--hard-targets``' candidates and their episodes (with the run's seed).
+HARD_STREAM = 0x4A7D
+
+
+def _add_hard_targets(teacher: Teacher, student, n: int, n_candidates: int, rng: np.random.Generator) -> dict:
+    """Score ``student`` (``obs -> agent action``) on ``n_candidates`` fresh targets drawn with ``rng`` from the
+    training box (one perturbed episode each, :meth:`Teacher.student_costs`) and add the ``n`` costliest to
+    ``teacher``'s set (planned there); returns the round's record (candidate costs, the added targets' costs,
+    planning time, s)."""
+    from wam_ofc_gym.tasks import random_positions
+
+    cand = random_positions(n_candidates, rng)
+    costs = teacher.student_costs(student, cand, [int(s) for s in rng.integers(2**31, size=n_candidates)])
+    worst = np.argsort(costs)[::-1][:n]
+    t0 = time.time()
+    teacher.add_targets(cand[worst])
+    return {"hard_added": len(worst), "hard_candidate_median_cost": round(float(np.median(costs)), 1),
+            "hard_added_costs": [round(float(c), 1) for c in costs[worst]],
+            "hard_plan_costs": [round(float(c), 2) for c in teacher.plan_costs[-len(worst):]],
+            "hard_plan_time_s": round(time.time() - t0, 1)}
 
 
 def _pretrain_from(source: Path, log_std: float):
@@ -299,6 +341,9 @@ def main(argv: list[str] | None = None, args: Args | None = None):
         raise ValueError(f"target_design must be one of {list(TARGET_DESIGNS)}, got {args.target_design!r}")
     if not (0.0 <= args.finetune_gae_lambda <= 1.0):
         raise ValueError(f"finetune_gae_lambda must be in [0, 1], got {args.finetune_gae_lambda!r}")
+    if args.hard_targets < 0 or args.hard_candidates < max(1, args.hard_targets):
+        raise ValueError(f"hard_targets must be >= 0 and hard_candidates >= max(1, hard_targets), got "
+                         f"{args.hard_targets!r} and {args.hard_candidates!r}")
     # ALGO LOGIC: PPO from hyperparams.yml, with the fine-tuning overrides
     policy_kwargs = load_hyperparams(args.hyperparams, args.env_id, "ppo").get("algo", {}).get("policy_kwargs", {})
     policy_kwargs = {**policy_kwargs, "activation_fn": getattr(torch.nn, ACTIVATIONS[args.activation])}

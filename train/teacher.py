@@ -41,6 +41,7 @@ class Teacher:
             (:class:`~wam_ofc_gym.policies.ilqg.ILQGPolicy` ``refine="stiction"``; default). At 20 ms decisions
             the paper's plans leave the arm moving at the end, so they execute at about twice their planned cost;
             the refined plans execute as planned (``tests/test_ilqg_wam.py`` checks both).
+        reserve: room for this many more targets, added later with :meth:`add_targets` (>= 0).
 
     Attributes:
         targets: (n_targets, 3) target positions, m. plans: their
@@ -49,17 +50,18 @@ class Teacher:
     """
 
     def __init__(self, spec, n_targets: int, rng: np.random.Generator, *, workers: int | None = 0,
-                 scheduler: str | None = None, refine: bool = True, design: str = "sobol"):
+                 scheduler: str | None = None, refine: bool = True, design: str = "sobol", reserve: int = 0):
         import gymnasium as gym
 
-        from wam_ofc_gym.library import install_plan, plan_targets
         from wam_ofc_gym.policies.ilqg import ILQGPolicy
         from wam_ofc_gym.rollout import trial_perturbations
         from wam_ofc_gym.tasks import target_set
 
+        if isinstance(reserve, bool) or not isinstance(reserve, int) or reserve < 0:
+            raise ValueError(f"reserve must be an integer >= 0, got {reserve!r}")
         self.env = gym.make(spec.env_id, frame_skip=spec.frame_skip)
         u = self.env.unwrapped
-        self.targets = target_set(n_targets, rng, design)
+        self._env_id, self._make, self._where = spec.env_id, {"frame_skip": spec.frame_skip}, (workers, scheduler)
         self.low, self.high = spec.agent_box(u)
         self.perturbations = trial_perturbations(u.model.nu)
         plan_dt = spec.frame_skip * float(u.model.opt.timestep)
@@ -69,34 +71,54 @@ class Teacher:
         options = {"multires": True, "coarse_dt": coarse} if u.model.nv == 4 else {}
         if refine:
             options["refine"] = "stiction"
-        self.policy = ILQGPolicy(self.env, cache_size=len(self.targets) + 1, **options)
-        # every target planned once from the nominal start q0, each an independent job (the same plans serially
-        # and on any Dask cluster)
-        make = {"frame_skip": spec.frame_skip}
-        plans = plan_targets(spec.env_id, self.targets.tolist(), make=make, policy=options, workers=workers,
-                             scheduler=scheduler)
+        self._options, self._refine = options, refine
+        self._capacity = n_targets + reserve
+        self.policy = ILQGPolicy(self.env, cache_size=self._capacity + 1, **options)
+        self.targets = np.zeros((0, 3))
+        self.plans: list = []
+        self.plan_costs: list[float] = []
         self.replanned: list[dict] = []
-        if refine:  # a refinement can stall from a poor start: re-plan the costliest directly on the stiction model
+        self.add_targets(target_set(n_targets, rng, design))
+
+    def add_targets(self, targets: np.ndarray) -> None:
+        """Plan ``targets`` ((n, 3) positions, m) from the nominal start q0 and add them to the teacher's set.
+
+        Each plan is an independent job (the same plans serially and on any Dask cluster). With ``refine``, a
+        plan costing more than :data:`REPLAN_RATIO` times the median of this batch is solved again directly on
+        the stiction model and the cheaper kept (a refinement can stall from a poor start).
+        """
+        from wam_ofc_gym.library import install_plan, plan_targets
+
+        targets = np.asarray(targets, dtype=float).reshape(-1, 3)
+        if len(self.targets) + len(targets) > self._capacity:
+            raise ValueError(f"targets: the teacher has room for {self._capacity - len(self.targets)} more "
+                             f"(its reserve), got {len(targets)}")
+        workers, scheduler = self._where
+        plans = plan_targets(self._env_id, targets.tolist(), make=self._make, policy=self._options, workers=workers,
+                             scheduler=scheduler)
+        if self._refine and plans:
             median = float(np.median([p.cost for p in plans]))
             redo = [i for i, p in enumerate(plans) if p.cost > REPLAN_RATIO * median]
-            direct = {k: v for k, v in options.items() if k != "refine"} | {"dynamics": {"rollout_coulomb": "stiction"}}
-            alt = plan_targets(spec.env_id, [self.targets[i].tolist() for i in redo], make=make, policy=direct,
+            direct = {k: v for k, v in self._options.items() if k != "refine"} | {"dynamics": {"rollout_coulomb": "stiction"}}
+            alt = plan_targets(self._env_id, [targets[i].tolist() for i in redo], make=self._make, policy=direct,
                                workers=workers, scheduler=scheduler) if redo else []
             for i, p in zip(redo, alt):
-                self.replanned.append({"target": i, "refined_cost": round(plans[i].cost, 2), "direct_cost": round(p.cost, 2)})
+                self.replanned.append({"target": len(self.targets) + i, "refined_cost": round(plans[i].cost, 2),
+                                       "direct_cost": round(p.cost, 2)})
                 if p.cost < plans[i].cost:
                     plans[i] = p
         for plan in plans:
             install_plan(self.policy, plan)
-        self.plans = plans
-        self.plan_costs = [p.cost for p in plans]
+        self.targets = np.concatenate([self.targets, targets])
+        self.plans += plans
+        self.plan_costs += [p.cost for p in plans]
 
     def _g(self, obs: np.ndarray) -> np.ndarray:
         u = self.env.unwrapped
         return u.gravity_compensation(obs[u.obs_slices["qpos"]])
 
     def rollouts(self, student, n_episodes: int, rng: np.random.Generator, noise: float, beta: float = 0.0,
-                 augment: int = 0, augment_std: tuple[float, float] = (0.03, 0.3)):
+                 augment: int = 0, augment_std: tuple[float, float] = (0.03, 0.3), first: int = 0):
         """Run ``n_episodes`` perturbed episodes per target; returns (obs (M, n_obs), labels (M, nu) in agent
         units, mean total cost of the episodes).
 
@@ -105,6 +127,7 @@ class Teacher:
         action instead (DAgger's mixture policy). ``augment``: labelled copies of every visited state with
         (q, q̇) moved by N(0, (s·σ_q)², (s·σ_q̇)²), s ~ U(0, 1), ``augment_std = (σ_q rad, σ_q̇ rad/s)``: the
         teacher's u = ū_k + L_k (x − x̄_k) there, so the student sees the gains and not only the path.
+        ``first``: roll out only the targets from this index on (those added by :meth:`add_targets` since).
         """
         if not 0.0 <= beta <= 1.0:
             raise ValueError(f"beta must be in [0, 1], got {beta!r}")
@@ -113,7 +136,7 @@ class Teacher:
         obs_list, lab_list, costs = [], [], []
         env, policy = self.env, self.policy
         sq, sqd = env.unwrapped.obs_slices["qpos"], env.unwrapped.obs_slices["qvel"]
-        for t in self.targets:
+        for t in self.targets[first:]:
             for _ in range(n_episodes):
                 obs, info = env.reset(seed=int(rng.integers(2**31)), options={"target": t, "perturbations": self.perturbations})
                 policy.reset(obs, info)
@@ -135,6 +158,19 @@ class Teacher:
                     obs, _, done, _, info = env.step(self.from_agent(a, obs))
                 costs.append(info["total_cost"])
         return np.array(obs_list), np.array(lab_list), float(np.mean(costs))
+
+    def student_costs(self, student, targets: np.ndarray, seeds: list[int]) -> np.ndarray:
+        """Total cost (the paper's, eq. 3) of one episode of ``student`` (``obs -> agent action``, no added
+        noise) to each of ``targets`` ((n, 3) positions, m), reset with ``seeds`` ((n,) ints) and the trial
+        perturbations: where the student fails, before the teacher has a plan there. Returns (n,)."""
+        costs = []
+        for t, seed in zip(np.asarray(targets, dtype=float).reshape(-1, 3), seeds, strict=True):
+            obs, _ = self.env.reset(seed=int(seed), options={"target": t, "perturbations": self.perturbations})
+            done = False
+            while not done:
+                obs, _, done, _, info = self.env.step(self.from_agent(np.clip(student(obs), -1.0, 1.0), obs))
+            costs.append(info["total_cost"])
+        return np.array(costs)
 
     def from_agent(self, a: np.ndarray, obs: np.ndarray) -> np.ndarray:
         """Agent action -> applied torque (N m), exactly as the training stack maps it."""
