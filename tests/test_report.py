@@ -144,3 +144,17 @@ def test_recipe_table_reads_the_selection_and_the_recipe_of_each_run(tmp_path):
     assert ("| 64 uniform targets; PPO 1200k on noise-free episodes, lr 3e-05, log std -3, GAE λ 0.95 | - | "
             "900 / **151** / 210 | 120 / 118 / 160 | 800k | 28.5 + 25.0 min (2.5) |") in rows[1], rows[1]
     assert rows[0].endswith("| 0k | - |"), rows[0]  # no summary.json: no wall time
+
+
+def test_heldout_table_rows_from_train_heldout_records():
+    """heldout_table: one row per agent of train.heldout's output, named by the file's stem, with ILQG's misses,
+    the shares as percentages, the median and worst ratio and the worst target."""
+    from wam_ofc_gym.report_rl import heldout_table
+
+    rec = {"agent": "agents/guided_wam4_s9.zip", "held_out": "50 targets x 3 noisy trials", "ilqg_missed": [23],
+           "share_within_1.2x": 0.612, "share_within_1.5x": 0.837, "median_ratio": 1.1049, "worst_ratio": 3.7591,
+           "worst_target_m": [0.5847, -0.1564, 0.3459]}
+    rows = heldout_table({"targets_m": [], "agents": [rec]}).splitlines()
+    assert len(rows) == 3 and rows[0].startswith("| agent | held-out episodes | ILQG misses |")
+    assert rows[2] == ("| `guided_wam4_s9` | 50 targets x 3 noisy trials | 1 | 61 % | 84 % | 1.10 | 3.76 "
+                       "(0.585, -0.156, 0.346) |"), rows[2]

@@ -319,8 +319,8 @@ def update_readme(readme: str | Path, results: str | Path, bench: str | Path, ch
         par_res = json.loads(par.read_text())
         why = _parallel_why_from_files(Path(results), par, Path(bench).with_name(OVERHEAD_BENCH))
         blocks["parallel"] = lambda results, bench: parallel_table(results, par_res, why)
-    from .report_rl import (RL_ABLATION_RESULTS, RL_RECIPE_DIR, RL_RESULTS, agents_table, load_agent_records,
-                            recipe_table, rl_table)
+    from .report_rl import (RL_ABLATION_RESULTS, RL_HELDOUT, RL_RECIPE_DIR, RL_RESULTS, agents_table, heldout_table,
+                            load_agent_records, recipe_table, rl_table)
 
     for name, rel in (("rl", RL_RESULTS), ("rl_ablation", RL_ABLATION_RESULTS)):
         rl = Path(results).parent / rel
@@ -329,6 +329,9 @@ def update_readme(readme: str | Path, results: str | Path, bench: str | Path, ch
     recipes = Path(results).parent / RL_RECIPE_DIR
     if (recipes / "index.json").exists():
         blocks["rl_recipe"] = lambda results, bench: recipe_table(recipes)
+    heldout = Path(results).parent / RL_HELDOUT
+    if heldout.exists():
+        blocks["rl_heldout"] = lambda results, bench, h=json.loads(heldout.read_text()): heldout_table(h)
     records = load_agent_records(readme.parent / "agents")
     if records:
         blocks["agents"] = lambda results, bench: agents_table(records)

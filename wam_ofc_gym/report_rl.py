@@ -6,6 +6,8 @@
   (:data:`RL_ABLATION_RESULTS`, the same :func:`rl_table`);
 * ``reference/rl/recipe_ablation/``: ``train.select`` outputs and ``args.json`` of guided runs with other
   recipes (:data:`RL_RECIPE_DIR`; :func:`recipe_table`);
+* ``reference/rl/heldout.json``: ``python -m train.heldout agents/*.zip --out reference/rl/heldout.json``
+  (each shipped agent against ILQG on the selection's held-out targets; :data:`RL_HELDOUT`, :func:`heldout_table`);
 * ``agents/<name>.train.json``: written by ``python -m train.ship`` beside each shipped agent (how it was
   trained; :func:`agents_table`).
 """
@@ -17,8 +19,8 @@ from pathlib import Path
 
 from .rl_agents import checkpoint_decisions
 
-__all__ = ["RL_ABLATION_RESULTS", "RL_RECIPE_DIR", "RL_RESULTS", "agents_table", "load_agent_records", "recipe_table",
-           "rl_table"]
+__all__ = ["RL_ABLATION_RESULTS", "RL_HELDOUT", "RL_RECIPE_DIR", "RL_RESULTS", "agents_table", "heldout_table",
+           "load_agent_records", "recipe_table", "rl_table"]
 
 #: The reproduction run with the shipped agents, looked up beside ``results.json``.
 RL_RESULTS = Path("rl") / "results.json"
@@ -26,6 +28,8 @@ RL_RESULTS = Path("rl") / "results.json"
 RL_ABLATION_RESULTS = Path("rl") / "finetune_ablation" / "results.json"
 #: Held-out scores of guided runs with other recipes (README block ``rl_recipe``), beside ``results.json``.
 RL_RECIPE_DIR = Path("rl") / "recipe_ablation"
+#: Each shipped agent against ILQG over the held-out targets (``train.heldout``; README block ``rl_heldout``).
+RL_HELDOUT = Path("rl") / "heldout.json"
 
 _ARM = {"wam4": "4-DoF (`WamReach4-v0`)", "wam7": "7-DoF (`WamReach7-v0`)", "wam7pose": "7-DoF pose"}
 _BASELINES = ("ilqg", "ilqg_mpc", "min_jerk_a", "min_jerk_b", "min_jerk_c", "min_jerk_d")
@@ -153,4 +157,19 @@ def recipe_table(directory: str | Path) -> str:
                        f"{first['validation_median_cost']:.0f} / {chosen['validation_median_cost']:.0f} / "
                        f"{last['validation_median_cost']:.0f} | {steps / 1e3:.0f}k | "
                        f"{_wall(directory / f'{name}__s{seed}.summary.json')} |")
+    return "\n".join(out)
+
+
+def heldout_table(data: dict) -> str:
+    """One row per agent of ``train.heldout``'s output (``{"targets_m", "agents": [record, ...]}``): the held-out
+    episodes, the targets ILQG itself misses (left out of the rest), the share of the other targets whose mean
+    cost is within 1.2x and 1.5x ILQG's (at 500 Hz, same trials), and the median and worst per-target ratios
+    with the worst target (m)."""
+    out = ["| agent | held-out episodes | ILQG misses | targets within 1.2× ILQG | within 1.5× | median ratio "
+           "| worst ratio (target, m) |", "|---|---|---|---|---|---|---|"]
+    for r in data["agents"]:
+        worst = ", ".join(f"{v:.3f}" for v in r["worst_target_m"])
+        out.append(f"| `{Path(r['agent']).stem}` | {r['held_out']} | {len(r['ilqg_missed'])} "
+                   f"| {100 * r['share_within_1.2x']:.0f} % | {100 * r['share_within_1.5x']:.0f} % "
+                   f"| {r['median_ratio']:.2f} | {r['worst_ratio']:.2f} ({worst}) |")
     return "\n".join(out)
