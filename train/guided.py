@@ -235,29 +235,7 @@ def make_pretrain(args: Args):
         model.save(run / "agent_bc.zip")
         spec.save(run / "agent_bc.zip")
 
-        critic = None
-        if args.critic_episodes > 0:  # Monte-Carlo returns of the training reward under the imitating policy
-            # noise-free episodes, also when PPO's carry the trial noise: the critic's starting values only
-            env = spec.make_env(monitor=False, scale_reward=True)
-            obs_c, ret_c = [], []
-            for e in range(args.critic_episodes):
-                t = teacher.targets[e % len(teacher.targets)]
-                obs, _ = env.reset(seed=int(rng.integers(2**31)), options={"target": t})
-                ep_o, ep_r, done = [], [], False
-                while not done:
-                    ep_o.append(obs.copy())
-                    obs, rew, done, _, _ = env.step(student(obs).astype(np.float32))
-                    ep_r.append(rew)
-                obs_c += ep_o
-                ret_c += list(np.cumsum(ep_r[::-1])[::-1])  # gamma = 1 returns-to-go
-            Oc = torch.as_tensor(np.array(obs_c), dtype=torch.float32)
-            Rc = torch.as_tensor(np.array(ret_c), dtype=torch.float32)
-            vparams = list(policy.mlp_extractor.value_net.parameters()) + list(policy.value_net.parameters())
-
-            def v_loss(idx):
-                return ((policy.predict_values(Oc[idx]).squeeze(-1) - Rc[idx]) ** 2).mean()
-
-            critic = _fit(vparams, v_loss, len(Oc), 50 * -(-len(Oc) // args.bc_batch), args.bc_batch, 1e-3, args.seed)
+        critic = _fit_critic(policy, spec, student, teacher.targets, rng, args) if args.critic_episodes > 0 else None
         model.save(run / "agent_init.zip")  # PPO's starting point (--init-from)
         spec.save(run / "agent_init.zip")
         return {"targets": teacher.targets.round(6).tolist(), "plan_time_s": round(t_plan, 1), "replanned": teacher.replanned,
@@ -265,6 +243,34 @@ def make_pretrain(args: Args):
                 "critic_mse": critic}
 
     return pretrain
+
+
+def _fit_critic(policy, spec, student, targets: np.ndarray, rng: np.random.Generator, args: Args) -> float:
+    """Fit ``policy``'s value network to Monte-Carlo returns (gamma = 1 returns-to-go of the scaled training
+    reward) of ``student`` (``obs -> agent action``) in ``args.critic_episodes`` noise-free episodes, cycling
+    over ``targets`` ((n, 3) m), even when PPO's episodes carry the trial noise: the critic's starting values
+    only. Returns the fit's final mean squared error (reward units squared)."""
+    import torch
+
+    env = spec.make_env(monitor=False, scale_reward=True)
+    obs_c, ret_c = [], []
+    for e in range(args.critic_episodes):
+        obs, _ = env.reset(seed=int(rng.integers(2**31)), options={"target": targets[e % len(targets)]})
+        ep_o, ep_r, done = [], [], False
+        while not done:
+            ep_o.append(obs.copy())
+            obs, rew, done, _, _ = env.step(student(obs).astype(np.float32))
+            ep_r.append(rew)
+        obs_c += ep_o
+        ret_c += list(np.cumsum(ep_r[::-1])[::-1])  # gamma = 1 returns-to-go
+    Oc = torch.as_tensor(np.array(obs_c), dtype=torch.float32)
+    Rc = torch.as_tensor(np.array(ret_c), dtype=torch.float32)
+    vparams = list(policy.mlp_extractor.value_net.parameters()) + list(policy.value_net.parameters())
+
+    def v_loss(idx):
+        return ((policy.predict_values(Oc[idx]).squeeze(-1) - Rc[idx]) ** 2).mean()
+
+    return _fit(vparams, v_loss, len(Oc), 50 * -(-len(Oc) // args.bc_batch), args.bc_batch, 1e-3, args.seed)
 
 
 #: Second seed word of the generator of ``--hard-targets``' candidates and their episodes (with the run's seed).
