@@ -94,16 +94,17 @@ class Teacher:
             raise ValueError(f"targets: the teacher has room for {self._capacity - len(self.targets)} more "
                              f"(its reserve), got {len(targets)}")
         workers, scheduler = self._where
+        first = len(self.targets)  # distinct Dask keys for every batch and its re-plans
         plans = plan_targets(self._env_id, targets.tolist(), make=self._make, policy=self._options, workers=workers,
-                             scheduler=scheduler)
+                             scheduler=scheduler, tag=f"{first}+")
         if self._refine and plans:
             median = float(np.median([p.cost for p in plans]))
             redo = [i for i, p in enumerate(plans) if p.cost > REPLAN_RATIO * median]
             direct = {k: v for k, v in self._options.items() if k != "refine"} | {"dynamics": {"rollout_coulomb": "stiction"}}
             alt = plan_targets(self._env_id, [targets[i].tolist() for i in redo], make=self._make, policy=direct,
-                               workers=workers, scheduler=scheduler) if redo else []
+                               workers=workers, scheduler=scheduler, tag=f"direct-{first}+") if redo else []
             for i, p in zip(redo, alt):
-                self.replanned.append({"target": len(self.targets) + i, "refined_cost": round(plans[i].cost, 2),
+                self.replanned.append({"target": first + i, "refined_cost": round(plans[i].cost, 2),
                                        "direct_cost": round(p.cost, 2)})
                 if p.cost < plans[i].cost:
                     plans[i] = p

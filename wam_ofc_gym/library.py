@@ -97,11 +97,14 @@ def plan_job(job: dict) -> dict:
 
 
 def plan_targets(env_id: str, targets: list, *, make: dict | None = None, policy: dict | None = None,
-                 workers: int | None = 0, scheduler: str | None = None, progress: bool = False, log=print) -> list:
+                 workers: int | None = 0, scheduler: str | None = None, progress: bool = False, log=print,
+                 tag: str = "") -> list:
     """ILQG plans of ``targets`` (xyz lists, m, or ``{"pos", "rot"}``) from the nominal start, one
     :func:`plan_job` each on :func:`~wam_ofc_gym.cluster.run_jobs` (``workers``, ``scheduler``): the same plans
     serially and on any cluster. ``make``: ``gym.make`` options (e.g. ``{"frame_skip": 10}``); ``policy``:
-    :class:`~wam_ofc_gym.policies.ilqg.ILQGPolicy` options (JSON-able, e.g. ``{"multires": True}``).
+    :class:`~wam_ofc_gym.policies.ilqg.ILQGPolicy` options (JSON-able, e.g. ``{"multires": True}``). ``tag``
+    goes into the Dask task keys (``plan-<env_id>-<tag><i>``): calls that follow one another on the same
+    scheduler give different tags, so a key still held from an earlier batch is never taken for another plan.
 
     Returns:
         the :class:`~wam_ofc_gym.policies.ilqg.Plan` of each target, in the order given (see :func:`install_plan`).
@@ -112,7 +115,7 @@ def plan_targets(env_id: str, targets: list, *, make: dict | None = None, policy
     jobs = [{"env_id": env_id, "target": t, "make": dict(make or {}), "policy": dict(policy or {}), "index": i}
             for i, t in enumerate(targets)]
     out: dict = {}
-    run_jobs(plan_job, jobs, keys=[f"plan-{env_id}-{i}" for i in range(len(jobs))],
+    run_jobs(plan_job, jobs, keys=[f"plan-{env_id}-{tag}{i}" for i in range(len(jobs))],
              on_result=lambda job, r: out.__setitem__(job["index"], r), workers=workers, scheduler=scheduler,
              progress=progress, desc="plans", log=log)
     return [Plan(xs=r["xs"], us=r["us"], K=r["K"], x0=r["x0"], target=Target(pos=r["pos"], rot=r["rot"]), dt=r["dt"],
