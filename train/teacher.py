@@ -51,8 +51,11 @@ class Teacher:
 
     def __init__(self, spec, n_targets: int, rng: np.random.Generator, *, workers: int | None = 0,
                  scheduler: str | None = None, refine: bool = True, design: str = "sobol", reserve: int = 0):
+        from functools import partial
+
         import gymnasium as gym
 
+        from wam_ofc_gym.library import plan_targets
         from wam_ofc_gym.policies.ilqg import ILQGPolicy
         from wam_ofc_gym.rollout import trial_perturbations
         from wam_ofc_gym.tasks import target_set
@@ -61,7 +64,9 @@ class Teacher:
             raise ValueError(f"reserve must be an integer >= 0, got {reserve!r}")
         self.env = gym.make(spec.env_id, frame_skip=spec.frame_skip)
         u = self.env.unwrapped
-        self._env_id, self._make, self._where = spec.env_id, {"frame_skip": spec.frame_skip}, (workers, scheduler)
+        # every batch of plans: this env on the agent's decision grid, serially or on the same Dask cluster
+        self._plan_batch = partial(plan_targets, spec.env_id, make={"frame_skip": spec.frame_skip}, workers=workers,
+                                   scheduler=scheduler)
         self.low, self.high = spec.agent_box(u)
         self.perturbations = trial_perturbations(u.model.nu)
         plan_dt = spec.frame_skip * float(u.model.opt.timestep)
@@ -87,22 +92,20 @@ class Teacher:
         plan costing more than :data:`REPLAN_RATIO` times the median of this batch is solved again directly on
         the stiction model and the cheaper kept (a refinement can stall from a poor start).
         """
-        from wam_ofc_gym.library import install_plan, plan_targets
+        from wam_ofc_gym.library import install_plan
 
         targets = np.asarray(targets, dtype=float).reshape(-1, 3)
         if len(self.targets) + len(targets) > self._capacity:
             raise ValueError(f"targets: the teacher has room for {self._capacity - len(self.targets)} more "
                              f"(its reserve), got {len(targets)}")
-        workers, scheduler = self._where
         first = len(self.targets)  # distinct Dask keys for every batch and its re-plans
-        plans = plan_targets(self._env_id, targets.tolist(), make=self._make, policy=self._options, workers=workers,
-                             scheduler=scheduler, tag=f"{first}+")
+        plans = self._plan_batch(targets.tolist(), policy=self._options, tag=f"{first}+")
         if self._refine and plans:
             median = float(np.median([p.cost for p in plans]))
             redo = [i for i, p in enumerate(plans) if p.cost > REPLAN_RATIO * median]
             direct = {k: v for k, v in self._options.items() if k != "refine"} | {"dynamics": {"rollout_coulomb": "stiction"}}
-            alt = plan_targets(self._env_id, [targets[i].tolist() for i in redo], make=self._make, policy=direct,
-                               workers=workers, scheduler=scheduler, tag=f"direct-{first}+") if redo else []
+            alt = self._plan_batch([targets[i].tolist() for i in redo], policy=direct,
+                                   tag=f"direct-{first}+") if redo else []
             for i, p in zip(redo, alt):
                 self.replanned.append({"target": first + i, "refined_cost": round(plans[i].cost, 2),
                                        "direct_cost": round(p.cost, 2)})
