@@ -53,7 +53,10 @@ class MultiresResult:
         coarse_iterations, fine_iterations: iteration counts of the two solves.
         coarse_time, fine_time: wall-clock seconds of the two solves (the fine one includes resampling).
         fine_from: the fine solve's initial guess: ``"coarse"`` (the tracked coarse plan) or ``"gravity"``
-            (g(q0): the guard rejected the coarse plan).
+            (g(q0): the guard rejected the coarse plan, or the plan refined from it left the joint range
+            and the solve from g(q0) cost less).
+        range_resolved: the guard found the plan refined from the coarse one outside the joint range
+            (:data:`JOINT_RANGE_TOL`) and also solved from g(q0), keeping the cheaper.
     """
 
     solution: Solution
@@ -63,6 +66,7 @@ class MultiresResult:
     coarse_time: float
     fine_time: float
     fine_from: str = "coarse"
+    range_resolved: bool = False
 
 
 def solve_multires(
@@ -112,7 +116,9 @@ def solve_multires(
         callback: passed to the refinement's :func:`~wam_ofc_gym.ilqg.solve` (called after every fine
             iteration with its :class:`~wam_ofc_gym.ilqg.IterLog`).
         guard: check the coarse plan before refining it (:data:`COARSE_GUARD_RATIO`): its solve is capped
-            at :data:`COARSE_GUARD_MAX_ITER` iterations and a poor coarse plan is replaced by g(q0).
+            at :data:`COARSE_GUARD_MAX_ITER` iterations and a poor coarse plan is replaced by g(q0); and check
+            the refined plan after: one that leaves the joint range (:data:`JOINT_RANGE_TOL`) is solved
+            again from g(q0) and the cheaper of the two kept.
 
     Control noise: ``config.control_noise`` (sigma) is the noise per fine step (:mod:`wam_ofc_gym.ilqg.noise`).
     A coarse step of ``r`` fine steps sums ``r`` independent draws, whose covariance ``r (B_c / r)^2 sigma^2
@@ -151,8 +157,13 @@ def solve_multires(
     if guard and not _coarse_plan_usable(problem, x0, sol_c, xs_fine, us_fine):
         us_fine, fine_from = problem.gravity_guess(x0), "gravity"
     sol = solve(problem, x0, us_fine, config, callback=callback, verbose=verbose)
+    resolved = guard and fine_from == "coarse" and leaves_joint_range(problem, sol.xs)
+    if resolved:
+        cold = solve(problem, x0, problem.gravity_guess(x0), config, callback=callback, verbose=verbose)
+        if cold.cost < sol.cost:
+            sol, fine_from = cold, "gravity"
     t2 = time.perf_counter()
-    return MultiresResult(sol, sol_c, sol_c.iterations, sol.iterations, t1 - t0, t2 - t1, fine_from)
+    return MultiresResult(sol, sol_c, sol_c.iterations, sol.iterations, t1 - t0, t2 - t1, fine_from, resolved)
 
 
 def coarse_control_noise(sigma: float, ratio: int) -> float:
@@ -172,6 +183,23 @@ COARSE_GUARD_RATIO = 10.0
 
 #: Iteration limit of the guarded coarse solve (it only provides the initial guess).
 COARSE_GUARD_MAX_ITER = 150
+
+#: How far (rad) a plan refined from the coarse one may pass the joint range [q_min, q_max] of eq. 13 before
+#: :func:`solve_multires` (``guard=True``) also solves from g(q0). The penalty of eq. 13 is soft and the planner's
+#: model has no joint stops, so a coarse plan can lead the refinement to a local optimum through a stop, which
+#: the plant cannot follow: at the 4-DoF held-out target (0.487065, -0.010051, 0.255735) m the coarse-to-fine
+#: plan folds the elbow to 4.59 rad (stop 3.1 rad) at a planned cost of 150.7, executed 12,430 (486 mm short);
+#: the solve from g(q0) stays in the range at 80.1. Reaches to the edge of the box touch the elbow's stop by up
+#: to about 0.02 rad in both solves (the soft penalty's balance, which the plant's stop absorbs), hence the margin.
+JOINT_RANGE_TOL = 0.1
+
+
+def leaves_joint_range(problem: ReachProblem, xs: np.ndarray, tol: float = JOINT_RANGE_TOL) -> bool:
+    """Whether the states ``xs`` ((N+1, nx): q rad, q̇ rad/s) pass the joint range of ``problem``'s cost
+    (eq. 13's [q_min, q_max], the model's joint stops by default) by more than ``tol`` rad anywhere."""
+    cost = problem.cost_fn
+    q = np.asarray(xs, dtype=float)[:, : len(cost.q_min)]
+    return bool(np.any(q > cost.q_max + tol) or np.any(q < cost.q_min - tol))
 
 
 def _coarse_plan_usable(problem: ReachProblem, x0: np.ndarray, sol_c: Solution, xs_fine: np.ndarray | None,

@@ -238,8 +238,8 @@ class ReachPlan:
 
     Attributes:
         solution: the fine-grid :class:`~wam_ofc_gym.ilqg.Solution` (the plan).
-        strategy: how it was found (``"multires"``, ``"cold"``, ``"warm"`` or ``"cold after a rejected
-            coarse plan"``).
+        strategy: how it was found (``"multires"``, ``"cold"``, ``"warm"``, ``"cold after a rejected
+            coarse plan"`` or ``"cold after a plan outside the joint range"``, :func:`solve_multires`'s guard).
         coarse: the coarse solution of a multi-resolution solve (``None`` otherwise).
         iterations: fine-grid iterations; coarse_iterations: coarse ones (0 if none).
         time_s: wall-clock seconds of the whole solve; coarse_time_s: of its coarse solve (0 if none).
@@ -287,7 +287,8 @@ def plan_reach(
         # the automatic choice checks the coarse plan (COARSE_GUARD_RATIO); multires=True is obeyed as given
         mr = solve_multires(problem, x0, coarse_dt=coarse_dt, config=config, callback=callback,
                             guard=multires is None, verbose=verbose)
-        strategy = "multires" if mr.fine_from == "coarse" else "cold after a rejected coarse plan"
+        strategy = ("multires" if mr.fine_from == "coarse" else "cold after a plan outside the joint range"
+                    if mr.range_resolved else "cold after a rejected coarse plan")
         return ReachPlan(mr.solution, strategy, mr.coarse, mr.fine_iterations, mr.coarse_iterations,
                          time.perf_counter() - t0, mr.coarse_time)
     sol = solve(problem, x0, problem.gravity_guess(x0), config, callback=callback, verbose=verbose)

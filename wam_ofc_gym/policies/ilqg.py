@@ -317,7 +317,7 @@ class ILQGPolicy(PolicyBase):
                                  guard=self.multires is None, verbose=self.verbose)
             sol = res.solution
             stats = {"coarse_iterations": res.coarse_iterations, "coarse_time": res.coarse_time,
-                     "fine_from": res.fine_from}
+                     "fine_from": res.fine_from, "range_resolved": res.range_resolved}
             if self.init == "library":
                 self._library.add(target, x0, res.coarse.us, self.coarse_dt)
         else:
