@@ -507,3 +507,20 @@ def test_guided_rejects_negative_hard_targets(tmp_path):
     with pytest.raises(ValueError, match="hard_candidates"):
         main(["--hard-targets", "9", "--hard-candidates", "8", "--run-dir", str(tmp_path)])
     assert list(tmp_path.iterdir()) == []
+
+
+def test_guided_env_defaults_per_arm(tmp_path):
+    """Unset --total-timesteps / --augment take the arm's entry of ENV_DEFAULTS (4-DoF: PPO 1.2 M decisions, no
+    augmentation; 7-DoF: the imitation alone with 2 augmented labels); given values win; a negative one is a
+    ValueError naming it, before any run directory is made."""
+    from train.guided import ENV_DEFAULTS, Args, main, resolve_env_defaults
+
+    four = resolve_env_defaults(parse_args(Args, []))
+    assert (four.total_timesteps, four.augment) == (1200000, 0)
+    seven = resolve_env_defaults(parse_args(Args, ["--env-id", "WamReach7-v0"]))
+    assert (seven.total_timesteps, seven.augment) == (0, 2) == tuple(ENV_DEFAULTS["WamReach7-v0"].values())
+    given = resolve_env_defaults(parse_args(Args, ["--env-id", "WamReach7-v0", "--total-timesteps", "5", "--augment", "0"]))
+    assert (given.total_timesteps, given.augment) == (5, 0)
+    with pytest.raises(ValueError, match="augment must be >= 0"):
+        main(["--augment", "-1", "--run-dir", str(tmp_path)])
+    assert list(tmp_path.iterdir()) == []

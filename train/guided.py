@@ -23,7 +23,7 @@ Koltun, ICML 2013):
    :func:`~wam_ofc_gym.rollout.trial_perturbations` and, in rollouts of the student, Gaussian action noise,
    so the data cover the states around the reaches. ``--augment M`` adds M labelled copies of every visited
    state with (q, q̇) moved at random: the teacher's feedback law there, so the student is shown the gains L_k
-   and not only the path (default 0). ``--hard-targets M`` grows the target set where the student fails:
+   and not only the path (default 0 on the 4-DoF arm, 2 on the 7-DoF arm: :data:`ENV_DEFAULTS`). ``--hard-targets M`` grows the target set where the student fails:
    before each round r >= 1 the student runs one perturbed episode to each of ``--hard-candidates`` fresh
    targets of the training box (its own seeded stream, never the paper's targets or ``train.select``'s), the
    teacher plans the M costliest, and they join the set with teacher rollouts of their own. The policy's mean
@@ -61,8 +61,9 @@ from train.teacher import REPLAN_RATIO, Teacher, action_label, teacher_where  # 
 class Args(TrainArgs):
     """ILQG-guided PPO on a WAM reaching env (unset values come from train/hyperparams.yml)."""
 
-    total_timesteps: int | None = 1200000
-    """agent decisions of PPO fine-tuning after the imitation (0: imitation only)"""
+    total_timesteps: int | None = None
+    """agent decisions of PPO fine-tuning after the imitation (0: imitation only); unset: the env's entry of
+    :data:`ENV_DEFAULTS` (1,200,000 on the 4-DoF arm, 0 on the 7-DoF arm)"""
 
     n_targets: int = 64
     """training targets with one ILQG plan each"""
@@ -90,9 +91,10 @@ class Args(TrainArgs):
     """in round r >= 1 each step applies the teacher's action with probability beta^r (Ross et al.'s mixture)"""
     action_noise: float = 0.05
     """std of the Gaussian noise on the student's action in DAgger rollouts (agent units, [-1, 1] = the box)"""
-    augment: int = 0
+    augment: int | None = None
     """extra labelled states per visited state: the state (q, q̇) moved by Gaussian noise of a uniform random
-    fraction of --augment-q-std / --augment-qd-std, labelled by the teacher's feedback law there"""
+    fraction of --augment-q-std / --augment-qd-std, labelled by the teacher's feedback law there; unset: the
+    env's entry of :data:`ENV_DEFAULTS` (0 on the 4-DoF arm, 2 on the 7-DoF arm)"""
     augment_q_std: float = 0.03
     """largest std of the joint-angle offsets of --augment, rad"""
     augment_qd_std: float = 0.3
@@ -142,6 +144,27 @@ class Args(TrainArgs):
     the imitating policy, log std and fitted critic), skipping the teacher, DAgger and the critic fit; with the
     same seed and env settings PPO then gives that run's own fine-tuning bit for bit, so fine-tuning settings
     can be compared from one imitation"""
+
+
+#: Per-env values of the options left unset (``None``). 4-DoF: the recipe's PPO fine-tuning, no augmentation. 7-DoF:
+#: the imitation alone with 2 augmented labels per state. There DAgger's student rollouts diverge; the augmented
+#: labels lowered the imitation's held-out mean cost from 7088 to 1876 (``reference/rl/wam7_augment/``), and PPO
+#: from a 7-DoF imitation raised it (the earlier ``guided_wam7_s1`` run: 18869 at the imitation, 122328 at 400k).
+ENV_DEFAULTS = {"WamReach4-v0": {"total_timesteps": 1200000, "augment": 0},
+                "WamReach7-v0": {"total_timesteps": 0, "augment": 2}}
+
+
+def resolve_env_defaults(args: Args) -> Args:
+    """``args`` with its unset ``total_timesteps`` / ``augment`` taken from :data:`ENV_DEFAULTS` (an env without
+    an entry gets the 4-DoF arm's); negative values are a ``ValueError``."""
+    import dataclasses
+
+    defaults = ENV_DEFAULTS.get(args.env_id, ENV_DEFAULTS["WamReach4-v0"])
+    out = dataclasses.replace(args, **{k: v for k, v in defaults.items() if getattr(args, k) is None})
+    for name in defaults:
+        if getattr(out, name) < 0:
+            raise ValueError(f"{name} must be >= 0, got {getattr(out, name)!r}")
+    return out
 
 
 #: ``--activation`` -> the ``torch.nn`` class of the hidden layers (both load with ``SB3Policy.load``'s safe loader).
@@ -336,7 +359,7 @@ def main(argv: list[str] | None = None, args: Args | None = None):
     """Parse ``argv`` (or take ``args``), imitate ILQG, fine-tune; returns (model, run directory, summary)."""
     from stable_baselines3 import PPO
 
-    args = parse_args(Args, argv) if args is None else args
+    args = resolve_env_defaults(parse_args(Args, argv) if args is None else args)
     import torch
 
     if args.activation not in ACTIVATIONS:
