@@ -1,6 +1,6 @@
 """How much of the paper ILQG's execution gap the plant's joint stops cause, per paper task.
 
-    python bench/joint_stops.py --out reference/joint_stops.jsonl
+    python bench/joint_stops.py --out reference/bench_joint_stops.jsonl
 
 The planner's model has no joint stops (eq. 11); the joint range enters only through eq. 13's soft penalty
 (w_pb = 50). For every paper task this plans with the default :class:`~wam_ofc_gym.policies.ilqg.ILQGPolicy`
@@ -54,7 +54,8 @@ def measure(env_id: str, target: str) -> dict:
     policy = ILQGPolicy(env)
     on = _execute(env, policy, target)  # plans (the plan is cached for the second episode)
     q = policy.plan.xs[:, : env.unwrapped.model.nq]
-    lo, hi = env.unwrapped.model.jnt_range.T
+    lo, hi = env.unwrapped.model.jnt_range.T  # the plant's stops (not the cost's copy of eq. 13's range, as
+    # multires.leaves_joint_range uses): the quantity whose switching off is measured here
     excess = np.maximum(np.maximum(q - hi, lo - q), 0.0).max(axis=0)
     env.unwrapped.model.jnt_limited[:] = 0  # the same plant without its stops
     off = _execute(env, policy, target)
