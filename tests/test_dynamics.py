@@ -203,3 +203,38 @@ def test_new_option_validation():
     # the default picks Pinocchio where it reproduces the model, FD where it cannot (joint limits)
     assert MujocoDynamics(plant).derivatives == "pinocchio"
     assert MujocoDynamics(plant, joint_limits=True).derivatives == "fd"
+
+
+@pytest.mark.parametrize("native", [True, False])
+def test_stiction_twin_steps_depend_on_their_inputs_alone(monkeypatch, native):
+    """The plant-like twin (MuJoCo's constraint solver for stiction and the stops) starts every rollout and
+    every linearization point without a warm start: the same (x0, us) gives the same states and Jacobians
+    bit for bit whatever the same MjData solved before, so a plan does not depend on the plans solved before
+    it in a process (serial vs Dask). Measured before the fix: a 4-DoF rollout off by 6e-17 and A by 2e-11."""
+    from wam_ofc_gym import dynamics
+    from wam_ofc_gym.problem import stiction_twin
+
+    if native and dynamics._KERNELS is None:
+        pytest.skip("native kernels not available")
+    monkeypatch.setattr(dynamics, "NATIVE", native)
+    model = load_model(4)
+    twin = stiction_twin(MujocoDynamics(model, dt=0.002, substeps=5))
+    fresh = stiction_twin(MujocoDynamics(model, dt=0.002, substeps=5))
+    rng = np.random.default_rng(0)
+    x0 = np.zeros(twin.nx)
+    us = rng.normal(0.0, 3.0, (40, twin.nu))
+    xs = twin.rollout(x0, us)
+    A, B = twin.linearize(xs, us)
+    for _ in range(3):  # unrelated work on the same MjData: other states, torques at the bounds
+        other = twin.rollout(x0 + rng.normal(0.0, 0.3, twin.nx), rng.normal(0.0, 8.0, (40, twin.nu)))
+        twin.linearize(other, rng.normal(0.0, 8.0, (40, twin.nu)))
+    assert np.array_equal(twin.rollout(x0, us), xs)
+    assert np.array_equal(fresh.rollout(x0, us), xs)
+    A2, B2 = twin.linearize(xs, us)
+    assert np.array_equal(A2, A) and np.array_equal(B2, B)
+    K = rng.normal(0.0, 1.0, (40, twin.nu, twin.nx))
+    k = np.zeros((40, twin.nu))
+    cl = twin.rollout_closed_loop(x0, xs, us, K, k)
+    twin.rollout(x0 + 0.2, rng.normal(0.0, 8.0, (40, twin.nu)))
+    cl2 = twin.rollout_closed_loop(x0, xs, us, K, k)
+    assert np.array_equal(cl[0], cl2[0]) and np.array_equal(cl[1], cl2[1])

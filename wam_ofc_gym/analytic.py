@@ -266,6 +266,7 @@ class PinocchioLinearizer:
             d.qpos[:] = xs[t, :nq]
             d.qvel[:] = xs[t, nq:]
             d.time = 0.0
+            d.qacc_warmstart[:] = 0.0  # as MujocoDynamics._set_state
             d.ctrl[:] = uc[t]
             Q[t, 0] = xs[t, :nq]
             V[t, 0] = xs[t, nq:]

@@ -294,7 +294,7 @@ class MujocoDynamics:
             qfrc_applied=native.ptr(d.qfrc_applied), dof_damping=native.ptr(m.dof_damping),
             viscous=native.ptr(self.viscous), c=native.ptr(self._c), steepness=self.steepness, nq=self.nq,
             nv=self.nv, nu=self.nu, substeps=self.substeps, friction_mode=mode,
-            time_sig=int(mujoco.mjtState.mjSTATE_TIME),
+            reset_sig=int(mujoco.mjtState.mjSTATE_TIME | mujoco.mjtState.mjSTATE_WARMSTART),
         )
 
     def _main_sim(self) -> _NativeSim:
@@ -330,10 +330,16 @@ class MujocoDynamics:
 
     # ------------------------------------------------------------------ stepping
     def _set_state(self, x: np.ndarray) -> None:
+        """Start a step or rollout from x (nx,): q, q̇, time 0 and no warm start of MuJoCo's constraint solver
+        (the stiction model's friction and stops), so that a step depends on its state and control alone, not
+        on what this ``MjData`` solved before (else plans differ in their last bits by the jobs solved before
+        them in a process, serially vs on Dask). The plant starts each episode the same way (``mj_resetData``
+        zeroes ``qacc_warmstart``)."""
         d = self.data
         d.qpos[:] = x[: self.nq]
         d.qvel[:] = x[self.nq :]
         d.time = 0.0
+        d.qacc_warmstart[:] = 0.0
         d.warning[mujoco.mjtWarning.mjWARN_BADQACC].number = 0
 
     def _diverged(self) -> bool:

@@ -103,6 +103,7 @@ def linearize_range(dyn, worker, xs, uc, inside, A, B, t0: int, t1: int, sim=Non
         d.qpos[:] = xs[t, :nq]
         d.qvel[:] = xs[t, nq:]
         d.time = 0.0
+        d.qacc_warmstart[:] = 0.0  # as MujocoDynamics._set_state: each step from xs[t] alone
         d.ctrl[:] = uc[t]
         for j in range(dyn.substeps):
             stepped = False

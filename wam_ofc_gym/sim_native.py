@@ -41,7 +41,7 @@ class _NativeSim(ctypes.Structure):
         ("nu", ctypes.c_int),
         ("substeps", ctypes.c_int),
         ("friction_mode", ctypes.c_int),
-        ("time_sig", ctypes.c_int),  # mjSTATE_TIME
+        ("reset_sig", ctypes.c_int),  # mjSTATE_TIME | mjSTATE_WARMSTART
     ]
 
 

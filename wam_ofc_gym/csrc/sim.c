@@ -57,7 +57,7 @@ typedef struct {
     int nq, nv, nu;
     int substeps;                           /* MuJoCo steps per planner step */
     int friction_mode;                      /* WAM_FRICTION_* */
-    int time_sig;                           /* mjSTATE_TIME (bit of mj_setState's signature) */
+    int reset_sig;                          /* mjSTATE_TIME | mjSTATE_WARMSTART (mj_setState's signature) */
 } wam_sim;
 
 /* ABI check for the Python side: sizeof(wam_sim). */
@@ -204,7 +204,7 @@ int wam_sim_linearize_range(const wam_sim* s, double eps, int centered, int t0, 
     const int implicit = s->friction_mode == WAM_FRICTION_IMPLICIT;
     const int coul = s->friction_mode != WAM_FRICTION_NONE;
     const double c_s = s->steepness;
-    const double zero_time = 0.0;
+    const double zero_state[1 + WAM_MAX_NV] = {0.0}; /* time, qacc_warmstart (nv) */
     double qd[WAM_MAX_NV], sq[WAM_MAX_NV], cs[WAM_MAX_NV], w[WAM_MAX_NV];
     double tmp[WAM_MAX_NX * WAM_MAX_NX];
     for (int t = t0; t < t1; ++t) {
@@ -213,7 +213,7 @@ int wam_sim_linearize_range(const wam_sim* s, double eps, int centered, int t0, 
         const double* in = inside + (size_t)t * nu;
         memcpy(s->qpos, xs + (size_t)t * nx, (size_t)nq * sizeof(double));
         memcpy(s->qvel, xs + (size_t)t * nx + nq, (size_t)nv * sizeof(double));
-        s->mj_setState(s->m, s->d, &zero_time, s->time_sig); /* d->time = 0 */
+        s->mj_setState(s->m, s->d, zero_state, s->reset_sig); /* d->time = 0, no warm start */
         memcpy(s->ctrl, uc + (size_t)t * nu, (size_t)nu * sizeof(double));
         for (int j = 0; j < s->substeps; ++j) {
             int stepped = 0;
