@@ -110,8 +110,8 @@ def test_parallel_why_from_job_times_and_the_overhead_bench():
 
 def test_recipe_table_reads_the_selection_and_the_recipe_of_each_run(tmp_path):
     """recipe_table: one row per set (index order) and seed, the recipe from the run's resolved arguments (a run
-    made before --target-design / --trial-noise / --hard-targets existed reads as uniform targets, none added and
-    noise-free PPO), the held-out episodes it was scored on ("-" for a selection that did not record them), the
+    made before --target-design / --trial-noise / --hard-targets / --augment existed reads as uniform targets, none
+    added, no augmented labels and noise-free PPO), the held-out episodes it was scored on ("-" for a selection that did not record them), the
     held-out mean and median of the imitation, the selected candidate (bold) and the last, the selected decisions
     and the wall times of the run's summary.json."""
     from wam_ofc_gym.report_rl import recipe_table
@@ -126,7 +126,7 @@ def test_recipe_table_reads_the_selection_and_the_recipe_of_each_run(tmp_path):
             ("new", {"validation_targets": 50, "validation_trials": 3},
              {"args": {"n_targets": 128, "total_timesteps": 400000, "finetune_lr": 1e-5, "finetune_log_std": -4.0,
                        "target_design": "sobol", "trial_noise": True, "finetune_gae_lambda": 1.0,
-                       "hard_targets": 8, "hard_candidates": 96, "init_from": "/x/base/run/agent_init.zip"},
+                       "hard_targets": 8, "hard_candidates": 96, "augment": 2, "init_from": "/x/base/run/agent_init.zip"},
               "env": {"trial_noise": True}},
              "agent_bc.zip")):
         (tmp_path / f"{name}__s2.args.json").write_text(json.dumps(args))
@@ -137,7 +137,8 @@ def test_recipe_table_reads_the_selection_and_the_recipe_of_each_run(tmp_path):
         {"wall_time_s": 1500.0, "loadavg_1min": 2.5, "pretrain": {"wall_time_s": 1710.0}}))
     rows = recipe_table(tmp_path).splitlines()[2:]
     assert len(rows) == 2 and rows[0].startswith("| `new` | 2 |") and rows[1].startswith("| `old` | 2 |")
-    assert ("| 128 sobol targets + 8 per DAgger round where the student failed (of 96 fresh ones); PPO 400k on "
+    assert ("| 128 sobol targets + 8 per DAgger round where the student failed (of 96 fresh ones); 2 augmented labels "
+            "per visited state; PPO 400k on "
             "noisy episodes, lr 1e-05, log std -4, GAE λ 1; fine-tuned from `base`'s imitation | 50 × 3 |") in rows[0], rows[0]
     assert "| 900 / **900** / 210 | 120 / 120 / 160 | 0k |" in rows[0], rows[0]
     assert ("| 64 uniform targets; PPO 1200k on noise-free episodes, lr 3e-05, log std -3, GAE λ 0.95 | - | "

@@ -100,14 +100,16 @@ def agents_table(records: list[dict]) -> str:
 
 def _recipe(args: dict) -> str:
     """A guided run's recipe from its ``args.json`` (its arguments and resolved env settings; flags absent from
-    older runs take the values those runs had: 64 independently drawn targets, no hard targets, noise-free PPO
-    episodes, GAE λ 0.95)."""
+    older runs take the values those runs had: 64 independently drawn targets, no hard targets, no augmented
+    labels, noise-free PPO episodes, GAE λ 0.95)."""
     a = args["args"]
     noisy = args.get("env", {}).get("trial_noise", False)  # the resolved value (flag or hyperparams.yml)
     text = f"{a.get('n_targets', 64)} {a.get('target_design') or 'uniform'} targets"
     if a.get("hard_targets", 0):
         text += (f" + {a['hard_targets']} per DAgger round where the student failed "
                  f"(of {a.get('hard_candidates', 128)} fresh ones)")
+    if a.get("augment"):
+        text += f"; {a['augment']} augmented labels per visited state"
     text += (f"; PPO {a['total_timesteps'] / 1e3:.0f}k on {'noisy' if noisy else 'noise-free'} episodes, "
             f"lr {a['finetune_lr']:g}, log std {a['finetune_log_std']:g}")
     if a.get("finetune_target_kl", 0.01) != 0.01:
