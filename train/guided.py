@@ -146,9 +146,11 @@ class Args(TrainArgs):
     can be compared from one imitation"""
 
 
-#: Per-env values of the options left unset (``None``). 4-DoF: the recipe's PPO fine-tuning, no augmentation. 7-DoF:
-#: the imitation alone with 2 augmented labels per state. There DAgger's student rollouts diverge; the augmented
-#: labels lowered the imitation's held-out mean cost from 7088 to 1876 (``reference/rl/wam7_augment/``), and PPO
+#: Per-env values of the options left unset (``None``). 4-DoF: the recipe's PPO fine-tuning, no augmentation (2
+#: augmented labels made the selected agents' held-out mean worse or no better, the ``aug2`` rows of
+#: ``reference/rl/recipe_ablation/``). 7-DoF: the imitation alone with 2 augmented labels per state. There DAgger's
+#: student rollouts diverge; the augmented labels lowered the imitation's held-out mean cost from 7088 to 1876
+#: (seed 1 before the warm-start fix, ``reference/rl/wam7_augment/`` ``aug0`` / ``aug2``), and PPO
 #: from a 7-DoF imitation raised it (the earlier ``guided_wam7_s1`` run: 18869 at the imitation, 122328 at 400k, in
 #: its ``agents/guided_wam7_s1.train.json`` before commit de898b8 replaced the agent).
 ENV_DEFAULTS = {"WamReach4-v0": {"total_timesteps": 1200000, "augment": 0},
