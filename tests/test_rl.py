@@ -239,8 +239,9 @@ def test_guided_rejects_an_unknown_activation(tmp_path):
 
 
 def test_guided_imitation_smoke(tmp_path):
-    """train/guided.py: one ILQG-planned target, DAgger, critic fit; no PPO steps. The imitating agent ends
-    far closer to the target than holding still, its file loads as a policy, and the action map inverts."""
+    """train/guided.py: one ILQG-planned target, DAgger, critic fit; no PPO steps. Each DAgger round records its
+    costliest episodes; the imitating agent ends far closer to the target than holding still, its file loads as
+    a policy, and the action map inverts."""
     from train.evaluate import GravityHold
     from train.guided import Args, Teacher, action_label, main
     from wam_ofc_gym.wrappers import unscale_action
@@ -252,6 +253,10 @@ def test_guided_imitation_smoke(tmp_path):
     pre = summary["pretrain"]
     assert summary["decisions"] == 0 and [r["rollout"] for r in pre["dagger"]] == ["teacher", "student", "student"]
     assert pre["dagger"][0]["bc_mse"] < 0.01  # the teacher's own reach is fitted (agent units, [-1, 1])
+    for rec in pre["dagger"]:  # the 3 costliest of the round's 4 episodes, all to target 0, costliest first
+        worst = rec["worst_episodes"]
+        assert [i for i, _ in worst] == [0, 0, 0] and [c for _, c in worst] == sorted((c for _, c in worst), reverse=True)
+        assert worst[0][1] >= rec["rollout_mean_cost"] - 0.05 > 0
     target = np.array(pre["targets"][0])
     policy = SB3Policy.load(run / "agent_bc.zip")
     env = policy.make_env()

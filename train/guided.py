@@ -252,7 +252,9 @@ def make_pretrain(args: Args):
                 return ((mean - A[idx]) ** 2).mean()
 
             loss = _fit(actor, bc_loss, len(O), args.bc_steps, args.bc_batch, args.bc_lr, args.seed + r, cosine=True)
+            worst = sorted(teacher.episode_costs, key=lambda e: -e[1])[:WORST_EPISODES]
             rounds.append({"round": r, "rollout": "teacher" if r == 0 else "student", "rollout_mean_cost": round(cost, 1),
+                           "worst_episodes": [[int(i), round(float(c), 1)] for i, c in worst],
                            "samples": int(len(O)), "bc_mse": loss, **hard})
             print(json.dumps({"dagger": rounds[-1]}), flush=True)
 
@@ -297,6 +299,11 @@ def _fit_critic(policy, spec, student, targets: np.ndarray, rng: np.random.Gener
         return ((policy.predict_values(Oc[idx]).squeeze(-1) - Rc[idx]) ** 2).mean()
 
     return _fit(vparams, v_loss, len(Oc), 50 * -(-len(Oc) // args.bc_batch), args.bc_batch, 1e-3, args.seed)
+
+
+#: Costliest episodes of each DAgger round recorded as [target index, total cost] (``worst_episodes`` of its
+#: ``summary.json`` entry): a teacher target whose own reach fails shows in round 0.
+WORST_EPISODES = 3
 
 
 #: Second seed word of the generator of ``--hard-targets``' candidates and their episodes (with the run's seed).

@@ -132,15 +132,17 @@ class Teacher:
         (q, q̇) moved by N(0, (s·σ_q)², (s·σ_q̇)²), s ~ U(0, 1), ``augment_std = (σ_q rad, σ_q̇ rad/s)``: the
         teacher's u = ū_k + L_k (x − x̄_k) there, so the student sees the gains and not only the path.
         ``first``: roll out only the targets from this index on (those added by :meth:`add_targets` since).
+        Afterwards ``episode_costs`` lists each episode's (target index, total cost): where the teacher's own
+        reach fails (a plan the trial noise drives unstable, or one clipped by the agent's box).
         """
         if not 0.0 <= beta <= 1.0:
             raise ValueError(f"beta must be in [0, 1], got {beta!r}")
         if augment < 0 or min(augment_std) < 0:
             raise ValueError(f"augment and augment_std must be >= 0, got {augment!r}, {augment_std!r}")
-        obs_list, lab_list, costs = [], [], []
+        obs_list, lab_list, costs, where = [], [], [], []
         env, policy = self.env, self.policy
         sq, sqd = env.unwrapped.obs_slices["qpos"], env.unwrapped.obs_slices["qvel"]
-        for t in self.targets[first:]:
+        for i, t in enumerate(self.targets[first:], start=first):
             for _ in range(n_episodes):
                 obs, info = env.reset(seed=int(rng.integers(2**31)), options={"target": t, "perturbations": self.perturbations})
                 policy.reset(obs, info)
@@ -161,6 +163,8 @@ class Teacher:
                         a = np.clip(student(obs) + noise * rng.standard_normal(a_t.shape), -1.0, 1.0)
                     obs, _, done, _, info = env.step(self.from_agent(a, obs))
                 costs.append(info["total_cost"])
+                where.append(i)
+        self.episode_costs = list(zip(where, costs))
         return np.array(obs_list), np.array(lab_list), float(np.mean(costs))
 
     def student_costs(self, student, targets: np.ndarray, seeds: list[int]) -> np.ndarray:
