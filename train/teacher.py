@@ -139,7 +139,7 @@ class Teacher:
             raise ValueError(f"beta must be in [0, 1], got {beta!r}")
         if augment < 0 or min(augment_std) < 0:
             raise ValueError(f"augment and augment_std must be >= 0, got {augment!r}, {augment_std!r}")
-        obs_list, lab_list, costs, where = [], [], [], []
+        obs_list, lab_list, episodes = [], [], []
         env, policy = self.env, self.policy
         sq, sqd = env.unwrapped.obs_slices["qpos"], env.unwrapped.obs_slices["qvel"]
         for i, t in enumerate(self.targets[first:], start=first):
@@ -162,10 +162,9 @@ class Teacher:
                     else:
                         a = np.clip(student(obs) + noise * rng.standard_normal(a_t.shape), -1.0, 1.0)
                     obs, _, done, _, info = env.step(self.from_agent(a, obs))
-                costs.append(info["total_cost"])
-                where.append(i)
-        self.episode_costs = list(zip(where, costs))
-        return np.array(obs_list), np.array(lab_list), float(np.mean(costs))
+                episodes.append((i, info["total_cost"]))
+        self.episode_costs = episodes
+        return np.array(obs_list), np.array(lab_list), float(np.mean([c for _, c in episodes]))
 
     def student_costs(self, student, targets: np.ndarray, seeds: list[int]) -> np.ndarray:
         """Total cost (the paper's, eq. 3) of one episode of ``student`` (``obs -> agent action``, no added

@@ -254,6 +254,8 @@ class PinocchioLinearizer:
     def _substep_states(self, xs: np.ndarray, uc: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """MuJoCo's own states at the start of every substep: (Q (N s, nq) rad, V (N s, nv) rad/s), row
         k s + j = substep j of planner step k (j = 0: xs[k])."""
+        from .dynamics import start_state
+
         dyn, s, nq = self.dynamics, self.substeps, self.nq
         N = len(uc)
         if s == 1:
@@ -263,10 +265,7 @@ class PinocchioLinearizer:
         m, d = self._mj_model, self._mj_data
         m.dof_damping[:] = dyn.viscous
         for t in range(N):
-            d.qpos[:] = xs[t, :nq]
-            d.qvel[:] = xs[t, nq:]
-            d.time = 0.0
-            d.qacc_warmstart[:] = 0.0  # as MujocoDynamics._set_state
+            start_state(d, xs[t], nq)
             d.ctrl[:] = uc[t]
             Q[t, 0] = xs[t, :nq]
             V[t, 0] = xs[t, nq:]

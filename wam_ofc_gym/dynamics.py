@@ -86,6 +86,19 @@ def _call(fn, *args) -> None:
         raise RuntimeError(f"native kernel {fn.__name__} rejected the model's sizes")
 
 
+def start_state(d: mujoco.MjData, x: np.ndarray, nq: int) -> None:
+    """Put x (nx,) = (q (nq,) rad, q̇ rad/s) into ``d`` at time 0 with no warm start of MuJoCo's constraint
+    solver (the stiction model's friction and stops), so that the step from it depends on its state and control
+    alone, not on what this ``MjData`` solved before (else plans differ in their last bits by the jobs solved
+    before them in a process, serially vs on Dask). Every rollout and linearization point starts so (the C
+    kernels' ``reset_sig`` likewise); the plant starts each episode the same way (``mj_resetData`` zeroes
+    ``qacc_warmstart``)."""
+    d.qpos[:] = x[:nq]
+    d.qvel[:] = x[nq:]
+    d.time = 0.0
+    d.qacc_warmstart[:] = 0.0
+
+
 class MujocoDynamics:
     """Discrete-time internal model x_{k+1} = f(x_k, u_k) of the WAM (eqs. 4, 10, 11).
 
@@ -330,17 +343,9 @@ class MujocoDynamics:
 
     # ------------------------------------------------------------------ stepping
     def _set_state(self, x: np.ndarray) -> None:
-        """Start a step or rollout from x (nx,): q, q̇, time 0 and no warm start of MuJoCo's constraint solver
-        (the stiction model's friction and stops), so that a step depends on its state and control alone, not
-        on what this ``MjData`` solved before (else plans differ in their last bits by the jobs solved before
-        them in a process, serially vs on Dask). The plant starts each episode the same way (``mj_resetData``
-        zeroes ``qacc_warmstart``)."""
-        d = self.data
-        d.qpos[:] = x[: self.nq]
-        d.qvel[:] = x[self.nq :]
-        d.time = 0.0
-        d.qacc_warmstart[:] = 0.0
-        d.warning[mujoco.mjtWarning.mjWARN_BADQACC].number = 0
+        """Start a step or rollout of ``self.data`` from x (nx,) (:func:`start_state`)."""
+        start_state(self.data, x, self.nq)
+        self.data.warning[mujoco.mjtWarning.mjWARN_BADQACC].number = 0
 
     def _diverged(self) -> bool:
         """True when MuJoCo hit a non-finite or huge acceleration since :meth:`_set_state` (it then resets

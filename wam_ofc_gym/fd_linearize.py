@@ -100,10 +100,7 @@ def linearize_range(dyn, worker, xs, uc, inside, A, B, t0: int, t1: int, sim=Non
     implicit = dyn.implicit_friction
     stepped = False
     for t in range(t0, t1):
-        d.qpos[:] = xs[t, :nq]
-        d.qvel[:] = xs[t, nq:]
-        d.time = 0.0
-        d.qacc_warmstart[:] = 0.0  # as MujocoDynamics._set_state: each step from xs[t] alone
+        dynamics.start_state(d, xs[t], nq)  # each step from xs[t] alone
         d.ctrl[:] = uc[t]
         for j in range(dyn.substeps):
             stepped = False
