@@ -502,6 +502,48 @@ def test_hard_targets_are_where_the_student_fails():
         teacher.add_targets(cand[:1])
 
 
+def test_teacher_guard_replaces_or_drops_plans_that_fail_in_execution():
+    """Teacher's guard executes every plan at plan time (noisy trials through the agent's box): a sound plan
+    passes (nothing recorded); a plan whose feedback is reversed (u = ū − L (x − x̄), which the trial noise drives
+    unstable, as a 7-DoF teacher plan did) is replaced by its other solve, or its target dropped when that one
+    fails too; a box that clips the plans' torques drops the target at plan time; the guard draws nothing from
+    the run's generator."""
+    import dataclasses
+
+    from train.teacher import GUARD_RATIO, GUARD_TRIALS, Teacher
+    from wam_ofc_gym.library import install_plan
+    from wam_ofc_gym.tasks import target_set
+
+    spec = RLEnvSpec(env_id="WamReach4-v0", frame_skip=10, gravity_compensated=True, torque_limit=15.0)
+    teacher = Teacher(spec, 1, np.random.default_rng(3), workers=0)
+    good = teacher.plans[0]
+    assert teacher.guarded == [] and teacher.targets.shape == (1, 3)
+    trials = np.repeat(teacher.targets, GUARD_TRIALS, axis=0)
+    assert np.mean(teacher.teacher_costs(trials, teacher._guard_seeds(0))) < 1.1 * good.cost
+    reversed_ = dataclasses.replace(good, K=-good.K)
+    for other, action in ((good, "replaced"), (reversed_, "dropped")):
+        plans = [reversed_]
+        install_plan(teacher.policy, reversed_)
+        keep = teacher._guard_batch(teacher.targets, plans, 0, {0: other}, {})
+        rec = teacher.guarded[-1]
+        assert rec["action"] == action and keep.tolist() == [action == "replaced"]
+        assert rec["executed"] > 100 * GUARD_RATIO * good.cost, rec
+        assert plans[0] is (good if action == "replaced" else reversed_)
+        assert (rec["other_executed"] <= GUARD_RATIO * good.cost) == (action == "replaced")
+    assert len(teacher.guarded) == 2
+
+    rng = np.random.default_rng(3)
+    tight = Teacher(dataclasses.replace(spec, torque_limit=3.0), 1, rng, workers=0)  # ILQG's plans need ~11 N m
+    assert tight.targets.shape == (0, 3) and tight.plans == [] and tight.plan_costs == []
+    (rec,) = tight.guarded
+    assert rec["action"] == "dropped" and rec["plan_cost"] == round(good.cost, 2), rec
+    assert rec["executed"] > 10 * GUARD_RATIO * good.cost
+    assert rec["other_executed"] > 10 * GUARD_RATIO * rec["other_plan_cost"]
+    ref = np.random.default_rng(3)
+    target_set(1, ref, "sobol")
+    assert rng.random() == ref.random()
+
+
 def test_guided_rejects_negative_hard_targets(tmp_path):
     """--hard-targets < 0, or fewer --hard-candidates than --hard-targets, is a ValueError naming both, before any
     run directory or plan is made."""

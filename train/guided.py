@@ -78,6 +78,9 @@ class Args(TrainArgs):
     teacher_refine: bool = True
     """refine each teacher plan on rollouts with the plant's stiction (ILQGPolicy(refine="stiction")); without it
     the paper's plan on the decision grid leaves the arm moving at the end (about 2x the cost)"""
+    teacher_guard: bool = True
+    """execute each teacher plan at plan time on noisy trials through the agent's box, and replace (by its other
+    solve) or drop a plan whose executed cost is far above its planned cost (train.teacher.GUARD_RATIO)"""
     workers: int | None = None
     """plan the targets on a Dask LocalCluster of N processes (default: the core count when Dask, the [cluster]
     extra, is installed, else serially; 0: serially in this process); the plans are the same either way"""
@@ -215,11 +218,12 @@ def make_pretrain(args: Args):
         t0 = time.time()
         reserve = args.hard_targets * max(0, args.dagger_rounds - 1)
         teacher = Teacher(spec, args.n_targets, rng, **where, refine=args.teacher_refine, design=args.target_design,
-                          reserve=reserve)
+                          reserve=reserve, guard=args.teacher_guard)
         t_plan = time.time() - t0
         costs = np.array(teacher.plan_costs)
         print(json.dumps({"teacher": {"plan_time_s": round(t_plan, 1), "plan_cost_median": round(float(np.median(costs)), 2),
-                                      "plan_cost_max": round(float(costs.max()), 2), "replanned": teacher.replanned}}),
+                                      "plan_cost_max": round(float(costs.max()), 2), "replanned": teacher.replanned,
+                                      "guarded": teacher.guarded}}),
               flush=True)
         policy = model.policy
 
@@ -267,7 +271,7 @@ def make_pretrain(args: Args):
         model.save(run / "agent_init.zip")  # PPO's starting point (--init-from)
         spec.save(run / "agent_init.zip")
         return {"targets": teacher.targets.round(6).tolist(), "plan_time_s": round(t_plan, 1), "replanned": teacher.replanned,
-                "plan_cost_mean": round(float(np.mean(teacher.plan_costs)), 2), "dagger": rounds,
+                "guarded": teacher.guarded, "plan_cost_mean": round(float(np.mean(teacher.plan_costs)), 2), "dagger": rounds,
                 "critic_mse": critic}
 
     return pretrain
@@ -321,10 +325,11 @@ def _add_hard_targets(teacher: Teacher, student, n: int, n_candidates: int, rng:
     costs = teacher.student_costs(student, cand, [int(s) for s in rng.integers(2**31, size=n_candidates)])
     worst = np.argsort(costs)[::-1][:n]
     t0 = time.time()
+    before = len(teacher.plan_costs)
     teacher.add_targets(cand[worst])
     return {"hard_added": len(worst), "hard_candidate_median_cost": round(float(np.median(costs)), 1),
             "hard_added_costs": [round(float(c), 1) for c in costs[worst]],
-            "hard_plan_costs": [round(float(c), 2) for c in teacher.plan_costs[-len(worst):]],
+            "hard_plan_costs": [round(float(c), 2) for c in teacher.plan_costs[before:]],
             "hard_plan_time_s": round(time.time() - t0, 1)}
 
 

@@ -15,6 +15,17 @@ from wam_ofc_gym.wrappers import unscale_action
 #: stiction model (:class:`Teacher`); the cheaper of the two is kept.
 REPLAN_RATIO = 2.0
 
+#: The guard of :class:`Teacher`: every plan is executed at plan time on :data:`GUARD_TRIALS` episodes with the trial
+#: perturbations, through the agent's box exactly as its labels are applied; a plan whose mean executed cost is
+#: more than :data:`GUARD_RATIO` times its planned cost fails (its feedback the noise drives unstable, or torques
+#: the box clips). Its other solve (directly on the stiction model) replaces it if that one passes, else the target
+#: is dropped from the teacher's set. The trials' seeds come from their own stream per target index
+#: (:data:`GUARD_STREAM`), so the guard draws nothing from the run's generator: where no plan fails the teacher
+#: (and the run) is the same as without it.
+GUARD_TRIALS = 4
+GUARD_RATIO = 3.0
+GUARD_STREAM = 0x6A7D
+
 
 def action_label(u: np.ndarray, g: np.ndarray, low: np.ndarray, high: np.ndarray) -> np.ndarray:
     """Invert the training stack's action map ``u = unscale_action(a, low, high) + g(q)``
@@ -42,15 +53,20 @@ class Teacher:
             the paper's plans leave the arm moving at the end, so they execute at about twice their planned cost;
             the refined plans execute as planned (``tests/test_ilqg_wam.py`` checks both).
         reserve: room for this many more targets, added later with :meth:`add_targets` (>= 0).
+        guard: execute every plan at plan time and replace or drop those whose noisy execution fails
+            (:data:`GUARD_RATIO`; default). Failures are listed in ``guarded``.
 
     Attributes:
         targets: (n_targets, 3) target positions, m. plans: their
             :class:`~wam_ofc_gym.policies.ilqg.Plan`. plan_costs: the plans' costs on the internal model.
+        replanned, guarded: the re-plans of :data:`REPLAN_RATIO` and the guard's failures (dicts with the
+            target's index among those offered to :meth:`add_targets`, its position and the costs).
         low, high: (nu,) the agent's torque box about g(q), N m.
     """
 
     def __init__(self, spec, n_targets: int, rng: np.random.Generator, *, workers: int | None = 0,
-                 scheduler: str | None = None, refine: bool = True, design: str = "sobol", reserve: int = 0):
+                 scheduler: str | None = None, refine: bool = True, design: str = "sobol", reserve: int = 0,
+                 guard: bool = True):
         from functools import partial
 
         import gymnasium as gym
@@ -76,13 +92,15 @@ class Teacher:
         options = {"multires": True, "coarse_dt": coarse} if u.model.nv == 4 else {}
         if refine:
             options["refine"] = "stiction"
-        self._options, self._refine = options, refine
+        self._options, self._refine, self._guard = options, refine, bool(guard)
         self._capacity = n_targets + reserve
         self.policy = ILQGPolicy(self.env, cache_size=self._capacity + 1, **options)
         self.targets = np.zeros((0, 3))
         self.plans: list = []
         self.plan_costs: list[float] = []
         self.replanned: list[dict] = []
+        self.guarded: list[dict] = []
+        self._offered = 0
         self.add_targets(target_set(n_targets, rng, design))
 
     def add_targets(self, targets: np.ndarray) -> None:
@@ -90,7 +108,9 @@ class Teacher:
 
         Each plan is an independent job (the same plans serially and on any Dask cluster). With ``refine``, a
         plan costing more than :data:`REPLAN_RATIO` times the median of this batch is solved again directly on
-        the stiction model and the cheaper kept (a refinement can stall from a poor start).
+        the stiction model and the cheaper kept (a refinement can stall from a poor start). With ``guard``, a
+        plan that fails in noisy execution (:data:`GUARD_RATIO`) is replaced by its other solve or its target
+        dropped, so fewer than ``n`` targets may join.
         """
         from wam_ofc_gym.library import install_plan
 
@@ -98,24 +118,66 @@ class Teacher:
         if len(self.targets) + len(targets) > self._capacity:
             raise ValueError(f"targets: the teacher has room for {self._capacity - len(self.targets)} more "
                              f"(its reserve), got {len(targets)}")
-        first = len(self.targets)  # distinct Dask keys for every batch and its re-plans
+        first = self._offered  # targets offered so far: distinct Dask keys and guard seeds for every batch
+        self._offered += len(targets)
         plans = self._plan_batch(targets.tolist(), policy=self._options, tag=f"{first}+")
+        direct = {k: v for k, v in self._options.items() if k != "refine"} | {"dynamics": {"rollout_coulomb": "stiction"}}
+        others: dict = {}  # i -> the other solve of target first + i, where there is one
         if self._refine and plans:
             median = float(np.median([p.cost for p in plans]))
             redo = [i for i, p in enumerate(plans) if p.cost > REPLAN_RATIO * median]
-            direct = {k: v for k, v in self._options.items() if k != "refine"} | {"dynamics": {"rollout_coulomb": "stiction"}}
             alt = self._plan_batch([targets[i].tolist() for i in redo], policy=direct,
                                    tag=f"direct-{first}+") if redo else []
             for i, p in zip(redo, alt):
                 self.replanned.append({"target": first + i, "refined_cost": round(plans[i].cost, 2),
                                        "direct_cost": round(p.cost, 2)})
                 if p.cost < plans[i].cost:
-                    plans[i] = p
+                    plans[i], p = p, plans[i]
+                others[i] = p
         for plan in plans:
             install_plan(self.policy, plan)
+        if self._guard and plans:
+            keep = self._guard_batch(targets, plans, first, others, direct)
+            targets, plans = targets[keep], [p for p, k in zip(plans, keep) if k]
         self.targets = np.concatenate([self.targets, targets])
         self.plans += plans
         self.plan_costs += [p.cost for p in plans]
+
+    def _guard_seeds(self, index: int) -> list[int]:
+        return [int(s) for s in np.random.default_rng([GUARD_STREAM, index]).integers(2**31, size=GUARD_TRIALS)]
+
+    def _guard_batch(self, targets: np.ndarray, plans: list, first: int, others: dict, direct: dict) -> np.ndarray:
+        """The guard (:data:`GUARD_RATIO`) on a batch of installed ``plans`` of ``targets`` (indices from
+        ``first``); ``others``: the other solve of some targets (more are solved here with ``direct`` options).
+        Replaces failing plans in ``plans`` in place, records each failure in ``guarded`` and returns the (n,)
+        mask of the targets kept."""
+        from wam_ofc_gym.library import install_plan
+
+        def executed(i: int) -> float:
+            return float(np.mean(self.teacher_costs(np.repeat(targets[i:i + 1], GUARD_TRIALS, axis=0),
+                                                    self._guard_seeds(first + i))))
+
+        costs = [executed(i) for i in range(len(plans))]
+        bad = [i for i, (p, c) in enumerate(zip(plans, costs)) if not c <= GUARD_RATIO * p.cost]
+        need = [i for i in bad if i not in others]
+        if need:
+            others.update(zip(need, self._plan_batch([targets[i].tolist() for i in need], policy=direct,
+                                                     tag=f"guard-{first}+")))
+        keep = np.ones(len(plans), dtype=bool)
+        for i in bad:
+            alt = others[i]
+            install_plan(self.policy, alt)
+            alt_cost = executed(i)
+            passed = alt_cost <= GUARD_RATIO * alt.cost
+            self.guarded.append({"target": first + i, "pos": targets[i].round(6).tolist(),
+                                 "plan_cost": round(plans[i].cost, 2),
+                                 "executed": round(costs[i], 1), "other_plan_cost": round(alt.cost, 2),
+                                 "other_executed": round(alt_cost, 1), "action": "replaced" if passed else "dropped"})
+            if passed:
+                plans[i] = alt
+            else:
+                keep[i] = False
+        return keep
 
     def _g(self, obs: np.ndarray) -> np.ndarray:
         u = self.env.unwrapped
@@ -170,12 +232,27 @@ class Teacher:
         """Total cost (the paper's, eq. 3) of one episode of ``student`` (``obs -> agent action``, no added
         noise) to each of ``targets`` ((n, 3) positions, m), reset with ``seeds`` ((n,) ints) and the trial
         perturbations: where the student fails, before the teacher has a plan there. Returns (n,)."""
+        return self._episode_costs(student, targets, seeds)
+
+    def teacher_costs(self, targets: np.ndarray, seeds: list[int]) -> np.ndarray:
+        """Total cost (eq. 3) of one episode of the teacher itself (its installed plans, through the agent's
+        box exactly as :meth:`rollouts` applies them) to each of ``targets`` ((n, 3) positions, m, each with a
+        plan), reset with ``seeds`` ((n,) ints) and the trial perturbations. Returns (n,)."""
+        return self._episode_costs(None, targets, seeds)
+
+    def _episode_costs(self, student, targets: np.ndarray, seeds: list[int]) -> np.ndarray:
         costs = []
         for t, seed in zip(np.asarray(targets, dtype=float).reshape(-1, 3), seeds, strict=True):
-            obs, _ = self.env.reset(seed=int(seed), options={"target": t, "perturbations": self.perturbations})
+            obs, info = self.env.reset(seed=int(seed), options={"target": t, "perturbations": self.perturbations})
+            if student is None:
+                self.policy.reset(obs, info)
             done = False
             while not done:
-                obs, _, done, _, info = self.env.step(self.from_agent(np.clip(student(obs), -1.0, 1.0), obs))
+                if student is None:
+                    a = action_label(self.policy.act(obs), self._g(obs), self.low, self.high)
+                else:
+                    a = np.clip(student(obs), -1.0, 1.0)
+                obs, _, done, _, info = self.env.step(self.from_agent(a, obs))
             costs.append(info["total_cost"])
         return np.array(costs)
 
