@@ -14,7 +14,9 @@ Koltun, ICML 2013):
    (``frame_skip``), so its u = ū_k + L_k (x − x̄_k) is a torque the agent can express, and refined on
    rollouts with the plant's stiction (``ILQGPolicy(refine="stiction")``: on that coarse grid the paper's own
    plan leaves the arm moving at the end; a plan still costing more than ``REPLAN_RATIO`` times the median
-   is solved again directly on that model, and the cheaper kept). Each plan is an independent job
+   is solved again directly on that model, and the cheaper kept). The guard (``--teacher-guard``, default)
+   executes each plan on noisy trials through the agent's box and replaces or drops one that fails there
+   (:data:`~train.teacher.GUARD_RATIO`). Each plan is an independent job
    (:func:`wam_ofc_gym.library.plan_targets`), run serially or on Dask (``--workers`` / ``--scheduler``) with
    the same plans.
 2. **DAgger** (Ross et al., 2011). Round 0 rolls out the teacher; round r >= 1 rolls out the mixture that
