@@ -183,6 +183,11 @@ class Teacher:
         u = self.env.unwrapped
         return u.gravity_compensation(obs[u.obs_slices["qpos"]])
 
+    def label(self, obs: np.ndarray) -> np.ndarray:
+        """The teacher's action at ``obs`` in agent units ((nu,) in [-1, 1]): its plan's torque
+        ū_k + L_k (x − x̄_k) (N m) mapped by :func:`action_label` (for the episode its policy was last reset on)."""
+        return action_label(self.policy.act(obs), self._g(obs), self.low, self.high)
+
     def rollouts(self, student, n_episodes: int, rng: np.random.Generator, noise: float, beta: float = 0.0,
                  augment: int = 0, augment_std: tuple[float, float] = (0.03, 0.3), first: int = 0):
         """Run ``n_episodes`` perturbed episodes per target; returns (obs (M, n_obs), labels (M, nu) in agent
@@ -210,7 +215,7 @@ class Teacher:
                 policy.reset(obs, info)
                 done = False
                 while not done:
-                    a_t = action_label(policy.act(obs), self._g(obs), self.low, self.high)
+                    a_t = self.label(obs)
                     obs_list.append(obs.copy())
                     lab_list.append(a_t)
                     for _ in range(augment):
@@ -218,7 +223,7 @@ class Teacher:
                         o[sq] += scale * augment_std[0] * rng.standard_normal(sq.stop - sq.start)
                         o[sqd] += scale * augment_std[1] * rng.standard_normal(sqd.stop - sqd.start)
                         obs_list.append(o)
-                        lab_list.append(action_label(policy.act(o), self._g(o), self.low, self.high))
+                        lab_list.append(self.label(o))
                     if student is None or (beta > 0.0 and rng.random() < beta):
                         a = a_t
                     else:
@@ -246,13 +251,10 @@ class Teacher:
             obs, info = self.env.reset(seed=int(seed), options={"target": t, "perturbations": self.perturbations})
             if student is None:
                 self.policy.reset(obs, info)
+            act = self.label if student is None else (lambda o: np.clip(student(o), -1.0, 1.0))
             done = False
             while not done:
-                if student is None:
-                    a = action_label(self.policy.act(obs), self._g(obs), self.low, self.high)
-                else:
-                    a = np.clip(student(obs), -1.0, 1.0)
-                obs, _, done, _, info = self.env.step(self.from_agent(a, obs))
+                obs, _, done, _, info = self.env.step(self.from_agent(act(obs), obs))
             costs.append(info["total_cost"])
         return np.array(costs)
 
