@@ -158,3 +158,38 @@ def test_heldout_table_rows_from_train_heldout_records():
     assert len(rows) == 3 and rows[0].startswith("| agent | held-out episodes | ILQG misses |")
     assert rows[2] == ("| `guided_wam4_s9` | 50 targets x 3 noisy trials | 1 | 61 % | 84 % | 1.10 | 3.76 "
                        "(0.585, -0.156, 0.346) |"), rows[2]
+
+
+def test_runs_table_scores_each_run_against_ilqg_on_the_same_episodes(tmp_path):
+    """runs_table: one row per run file set; the guard's replaced / dropped counts, DAgger's round-0 teacher cost
+    and the range of its student rounds; the selected candidate's held-out shares within 1.2x / 1.5x of ILQG's
+    per-target means (ILQG's misses left out, as train.heldout does) and its paper costs over ILQG's v*; "-" for
+    what a PPO-only run did not do."""
+    from wam_ofc_gym.report_rl import runs_table
+
+    sel = {"selected": "checkpoints/agent_200000_steps.zip", "seed": 7, "validation_targets": 3, "validation_trials": 2,
+           "candidates": [{"file": "agent_bc.zip", "validation_mean_cost": 1.0, "validation_median_cost": 1.0,
+                           "paper_costs": {"center": 1.0}, "validation_costs": [1.0] * 6},
+                          {"file": "checkpoints/agent_200000_steps.zip", "validation_mean_cost": 160.4,
+                           "validation_median_cost": 150.2, "paper_costs": {"center": 150.0},
+                           # per-target means 110, 140, 500 against ILQG's 100: ratios 1.1, 1.4, 5.0
+                           "validation_costs": [100.0, 120.0, 130.0, 150.0, 400.0, 600.0]}]}
+    (tmp_path / "g__s2.selection.json").write_text(json.dumps(sel))
+    (tmp_path / "g__s2.args.json").write_text(json.dumps({"args": {"env_id": "WamReach4-v0"}}))
+    pre = {"guarded": [{"action": "replaced"}, {"action": "dropped"}, {"action": "replaced"}],
+           "dagger": [{"rollout_mean_cost": 99.94}, {"rollout_mean_cost": 5000.4}, {"rollout_mean_cost": 700.6}]}
+    (tmp_path / "g__s2.summary.json").write_text(json.dumps({"pretrain": pre, "decisions": 0, "decisions_per_s": 812.4}))
+    heldout = {"targets_m": [[0.5, 0.0, 0.2]] * 3, "agents": [
+        {"env_id": "WamReach4-v0", "seed": 7, "held_out": "3 targets x 2 noisy trials", "ilqg_missed": [],
+         "ilqg_costs": [[100.0, 100.0]] * 3}]}
+    results = {"tasks": {"wam4": {"center": {"ilqg": {"total_cost": {"mean": 100.0}}}}}}
+    rows = runs_table([tmp_path], heldout, results).splitlines()
+    assert len(rows) == 3
+    assert rows[2] == ("| `" + tmp_path.name + "/g` | 2 | 2 / 1 | 99.9 | 701–5000 | 200k | 160 / 150 | 33 % / 67 % "
+                       "| 1.50 | 812 |"), rows[2]
+    heldout["agents"][0]["ilqg_missed"] = [1]  # the 1.4x target left out: 1 of 2 within 1.2x and within 1.5x
+    assert "| 50 % / 50 % |" in runs_table([tmp_path], heldout, results)
+    (tmp_path / "g__s2.summary.json").write_text(json.dumps({"decisions": 3000000}))
+    heldout["agents"][0]["seed"] = 8  # no held-out record of these episodes
+    row = runs_table([tmp_path], heldout, results).splitlines()[2]
+    assert row.startswith(f"| `{tmp_path.name}/g` | 2 | - | - | - | 200k |") and row.endswith("| - | 1.50 | - |"), row

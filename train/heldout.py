@@ -24,9 +24,8 @@ import numpy as np
 
 from train.evaluate import run_episode
 from train.select import validation_episodes
+from wam_ofc_gym.report_rl import RATIOS, ratio_summary  # noqa: F401 (RATIOS re-exported)
 
-#: Cost ratios to ILQG whose share of held-out targets is reported (the issue's goals: 1.2x guided, 1.5x else).
-RATIOS = (1.2, 1.5)
 #: A target where ILQG's mean final error is larger than this (m) is no reference: left out of the shares.
 ILQG_REACH = 0.02
 
@@ -37,26 +36,6 @@ def episode_costs(policy, env, episodes: list, perturbations) -> tuple[np.ndarra
     rows = [run_episode(env, policy, t, s, perturbations) for t, s in episodes]
     return np.array([r["total_cost"] for r in rows]), 1e-3 * np.array([r["target_error_mm"] for r in rows])
 
-
-def ratio_summary(agent: np.ndarray, ilqg: np.ndarray, targets: np.ndarray, reached: np.ndarray | None = None) -> dict:
-    """Per-target ratios of mean costs: ``agent`` and ``ilqg`` (n_targets, trials) costs, ``targets``
-    (n_targets, 3) m, ``reached`` (n_targets,) bool, the targets ILQG reaches (default all) -> over those, the
-    share within each of :data:`RATIOS` and the median and worst ratio with its target (m); ``ilqg_missed``
-    lists the others' indices. ``ratios`` keeps every target's."""
-    agent, ilqg = np.asarray(agent, float), np.asarray(ilqg, float)
-    if agent.shape != ilqg.shape or agent.ndim != 2 or len(targets) != agent.shape[0]:
-        raise ValueError(f"agent {agent.shape} and ilqg {ilqg.shape} costs must both be (n_targets, trials) "
-                         f"for {len(targets)} targets")
-    reached = np.ones(len(targets), bool) if reached is None else np.asarray(reached, bool)
-    if reached.shape != (len(targets),) or not reached.any():
-        raise ValueError(f"reached must be ({len(targets)},) bools with at least one True, got {reached!r}")
-    ratio = agent.mean(axis=1) / ilqg.mean(axis=1)
-    r_ok = ratio[reached]
-    worst = int(np.flatnonzero(reached)[np.argmax(r_ok)])
-    return {**{f"share_within_{r:g}x": round(float(np.mean(r_ok <= r)), 3) for r in RATIOS},
-            "median_ratio": round(float(np.median(r_ok)), 3), "worst_ratio": round(float(ratio[worst]), 3),
-            "worst_target_m": [round(float(v), 4) for v in targets[worst]],
-            "ilqg_missed": np.flatnonzero(~reached).tolist(), "ratios": ratio.round(4).tolist()}
 
 
 def main(argv=None) -> list[dict]:

@@ -17,6 +17,8 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+import numpy as np
+
 from .rl_agents import checkpoint_decisions
 
 __all__ = ["RL_ABLATION_RESULTS", "RL_HELDOUT", "RL_RECIPE_DIR", "RL_RESULTS", "agents_table", "heldout_table",
@@ -174,4 +176,89 @@ def heldout_table(data: dict) -> str:
         out.append(f"| `{Path(r['agent']).stem}` | {r['held_out']} | {len(r['ilqg_missed'])} "
                    f"| {100 * r['share_within_1.2x']:.0f} % | {100 * r['share_within_1.5x']:.0f} % "
                    f"| {r['median_ratio']:.2f} | {r['worst_ratio']:.2f} ({worst}) |")
+    return "\n".join(out)
+
+
+#: Cost ratios to ILQG whose share of held-out targets is reported (the issue's goals: 1.2x guided, 1.5x else).
+RATIOS = (1.2, 1.5)
+
+
+def ratio_summary(agent, ilqg, targets, reached=None) -> dict:
+    """Per-target ratios of mean costs: ``agent`` and ``ilqg`` (n_targets, trials) costs, ``targets``
+    (n_targets, 3) m, ``reached`` (n_targets,) bool, the targets ILQG reaches (default all) -> over those, the
+    share within each of :data:`RATIOS` and the median and worst ratio with its target (m); ``ilqg_missed``
+    lists the others' indices. ``ratios`` keeps every target's."""
+    agent, ilqg = np.asarray(agent, float), np.asarray(ilqg, float)
+    if agent.shape != ilqg.shape or agent.ndim != 2 or len(targets) != agent.shape[0]:
+        raise ValueError(f"agent {agent.shape} and ilqg {ilqg.shape} costs must both be (n_targets, trials) "
+                         f"for {len(targets)} targets")
+    reached = np.ones(len(targets), bool) if reached is None else np.asarray(reached, bool)
+    if reached.shape != (len(targets),) or not reached.any():
+        raise ValueError(f"reached must be ({len(targets)},) bools with at least one True, got {reached!r}")
+    ratio = agent.mean(axis=1) / ilqg.mean(axis=1)
+    r_ok = ratio[reached]
+    worst = int(np.flatnonzero(reached)[np.argmax(r_ok)])
+    return {**{f"share_within_{r:g}x": round(float(np.mean(r_ok <= r)), 3) for r in RATIOS},
+            "median_ratio": round(float(np.median(r_ok)), 3), "worst_ratio": round(float(ratio[worst]), 3),
+            "worst_target_m": [round(float(v), 4) for v in targets[worst]],
+            "ilqg_missed": np.flatnonzero(~reached).tolist(), "ratios": ratio.round(4).tolist()}
+
+
+#: Runs scored beside ILQG on the held-out episodes (README block ``rl_runs``): the 7-DoF arm's runs with the
+#: teacher's guard and PPO from scratch, each set a directory of ``<set>__sN.{args,selection,summary}.json``.
+RL_RUN_DIRS = (Path("rl") / "wam7_guard", Path("rl") / "scratch")
+
+_ENV_TASK = {"WamReach4-v0": "wam4", "WamReach7-v0": "wam7"}
+
+
+def _heldout_shares(rows: list, sel: dict, heldout: dict, env_id: str) -> str:
+    """``"a % / b %"``: :func:`ratio_summary`'s shares within 1.2x / 1.5x of ILQG of ``rows`` (the selected
+    candidate's validation costs, target-major) against ``train.heldout``'s ILQG costs on the same episodes for
+    ``env_id`` (ILQG's misses left out, as there); "-" where no record has those episodes."""
+    rec = next((r for r in heldout["agents"] if r["env_id"] == env_id and r["seed"] == sel["seed"]
+                and r["held_out"] == f"{sel['validation_targets']} targets x {sel['validation_trials']} noisy trials"),
+               None)
+    if rec is None:
+        return "-"
+    ilqg = np.asarray(rec["ilqg_costs"], dtype=float)
+    reached = np.ones(len(ilqg), dtype=bool)
+    reached[rec["ilqg_missed"]] = False
+    s = ratio_summary(np.asarray(rows, dtype=float).reshape(ilqg.shape), ilqg, np.asarray(heldout["targets_m"]), reached)
+    return " / ".join(f"{100 * s[f'share_within_{x:g}x']:.0f} %" for x in RATIOS)
+
+
+def runs_table(directories: list, heldout: dict, results: dict) -> str:
+    """One row per run of each ``directories`` set (:data:`RL_RUN_DIRS`): the teacher's guard (plans replaced /
+    targets dropped), the mean cost of DAgger's round-0 teacher rollouts and the range of its student rounds, the
+    selected candidate's held-out mean / median and its share of held-out targets within 1.2x / 1.5x of ILQG
+    (:func:`_heldout_shares`), its noise-free cost on each paper target over ILQG's mean v* in ``results``
+    (``wam-ofc reproduce``'s RL table) and PPO's decisions/s ("-" for what a run did not do)."""
+    out = ["| set | seed | guard: replaced / dropped | teacher rollouts, round 0 | student rollouts, rounds ≥ 1 "
+           "| selected | held-out mean / median | held-out within 1.2× / 1.5× ILQG "
+           "| paper targets, noise-free ÷ ILQG's v* | decisions/s |", "|---|---|---|---|---|---|---|---|---|---|"]
+    for directory in map(Path, directories):
+        for sel_file in sorted(directory.glob("*__s*.selection.json")):
+            name, seed = sel_file.name.split(".")[0].rsplit("__s", 1)
+            sel = json.loads(sel_file.read_text())
+            args = json.loads((directory / f"{name}__s{seed}.args.json").read_text())
+            summary = json.loads((directory / f"{name}__s{seed}.summary.json").read_text())
+            env_id = args["args"]["env_id"]
+            chosen = next(c for c in sel["candidates"] if c["file"] == sel["selected"])
+            pre = summary.get("pretrain", {})
+            guard = pre.get("guarded")
+            guard = "-" if guard is None else " / ".join(
+                str(sum(g["action"] == a for g in guard)) for a in ("replaced", "dropped"))
+            rounds = [r["rollout_mean_cost"] for r in pre.get("dagger", [])]
+            teacher = f"{rounds[0]:.1f}" if rounds else "-"
+            student = f"{min(rounds[1:]):.0f}–{max(rounds[1:]):.0f}" if len(rounds) > 1 else "-"
+            task = results["tasks"][_ENV_TASK[env_id]]
+            paper = " / ".join(f"{c / task[t]['ilqg']['total_cost']['mean']:.2f}"
+                               for t, c in chosen["paper_costs"].items())
+            at = {"agent_bc.zip": "imitation", "agent.zip": f"{summary.get('decisions', 0) / 1e3:.0f}k (last)"}.get(
+                chosen["file"], f"{(checkpoint_decisions(chosen['file']) or 0) / 1e3:.0f}k")
+            rate = summary.get("decisions_per_s", 0)
+            out.append(f"| `{directory.name}/{name}` | {seed} | {guard} | {teacher} | {student} | "
+                       f"{at} | {chosen['validation_mean_cost']:.0f} / {chosen['validation_median_cost']:.0f} "
+                       f"| {_heldout_shares(chosen['validation_costs'], sel, heldout, env_id)} | {paper} "
+                       f"| {f'{rate:.0f}' if rate else '-'} |")
     return "\n".join(out)
