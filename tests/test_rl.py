@@ -202,6 +202,34 @@ def test_torque_limit_box_and_errors():
         RLEnvSpec("WamReach4-v0", shaping="bogus")
 
 
+def test_per_joint_torque_limit_sizes_each_joints_box(tmp_path):
+    limit = [15.0, 9.0, 3.0, 1.5]
+    env = make_rl_env("WamReach4-v0", frame_skip=10, gravity_compensated=True, torque_limit=limit, monitor=False)
+    obs, info = env.reset(seed=0)
+    g = env.unwrapped.gravity_compensation(info["q0"])
+    _, _, _, _, step = env.step(np.array([1.0, -1.0, 0.5, 2.0], np.float32))  # 2.0: RescaleAction does not clip
+    np.testing.assert_allclose(step["torque"], g + [15.0, -9.0, 1.5, 1.5], atol=1e-4)  # TorqueLimit clips joint 4
+    spec = RLEnvSpec("WamReach4-v0", frame_skip=10, gravity_compensated=True, torque_limit=tuple(limit))
+    assert spec.torque_limit == limit  # a JSON-ready list
+    spec.save(tmp_path / "a.zip")
+    assert RLEnvSpec.load(tmp_path / "a.zip").torque_limit == limit
+    low, high = spec.agent_box(env)
+    np.testing.assert_array_equal(high, limit)
+    np.testing.assert_array_equal(low, -np.array(limit))
+    with pytest.raises(ValueError, match="torque_limit has 3 per-joint values but the env has 4 joints"):
+        make_rl_env("WamReach4-v0", torque_limit=[1.0, 2.0, 3.0], monitor=False)
+    with pytest.raises(ValueError, match="torque_limit"):
+        RLEnvSpec("WamReach4-v0", torque_limit=[1.0, 0.0, 1.0, 1.0])
+    with pytest.raises(ValueError, match="torque_limit"):
+        RLEnvSpec("WamReach4-v0", torque_limit=[])
+    from train.ppo import Args as PPOArgs
+    from train.common import _torque_limit, parse_args
+
+    assert parse_args(PPOArgs, ["--torque-limit", "10", "25", "1.5", "2"]).torque_limit == [10.0, 25.0, 1.5, 2.0]
+    assert _torque_limit(parse_args(PPOArgs, ["--torque-limit", "9"]).torque_limit) == 9.0
+    assert parse_args(PPOArgs, []).torque_limit is None
+
+
 def test_version_1_sidecar_still_loads(tmp_path):
     old = {"version": 1, "env_id": "WamReach4-v0", "frame_skip": 10, "gravity_compensated": True, "reward_scale": 0.001,
            "obs_dim": 12, "act_dim": 4, "algo": "sac", "env_kwargs": {"target": "random"}}

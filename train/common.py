@@ -25,7 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
-from wam_ofc_gym.wrappers import DIR_SIDECAR, RLEnvSpec
+from wam_ofc_gym.wrappers import DIR_SIDECAR, RLEnvSpec, check_torque_limit
 
 HYPERPARAMS = Path(__file__).resolve().parent / "hyperparams.yml"
 
@@ -54,8 +54,9 @@ class TrainArgs:
     """agent torque relative to the gravity compensation g(q) (the cost counts the full torque)"""
     reward_scale: float | None = None
     """factor on the reward for learning only (evaluation and logs use the raw cost)"""
-    torque_limit: float | None = None
-    """the agent's torque box, +-N m per joint (relative to g(q) when gravity-compensated); unset: ctrlrange"""
+    torque_limit: list[float] | None = None
+    """the agent's torque box, +-N m (relative to g(q) when gravity-compensated): one number for every joint or
+    one per joint (--torque-limit 10 25 10 25 1.5 1.5 0.1); unset: hyperparams.yml's"""
     shaping: str | None = None
     """potential-based shaping for learning: "none", "position" or "terminal" (exact for gamma = 1)"""
     n_envs: int | None = None
@@ -113,6 +114,8 @@ def parse_args(cls, argv: list[str] | None = None):
         kind = str(f.type)
         if "bool" in kind:
             parser.add_argument(flag, dest=f.name, action=argparse.BooleanOptionalAction, default=default, help=text)
+        elif kind.startswith("list[float]"):
+            parser.add_argument(flag, dest=f.name, type=float, nargs="+", default=default, help=text)
         else:
             conv = int if kind.startswith("int") else float if kind.startswith("float") else str
             parser.add_argument(flag, dest=f.name, type=conv, default=default, help=text)
@@ -145,6 +148,14 @@ def resolve(args: TrainArgs, hp: dict) -> dict:
             env[key] = getattr(args, key)
     total = args.total_timesteps if args.total_timesteps is not None else hp["total_timesteps"]
     return {**env, "total_timesteps": int(total)}
+
+
+def _torque_limit(value):
+    """hyperparams.yml's or the command line's torque limit as RLEnvSpec keeps it: ``None``, one float, or a
+    list of one float per joint (a one-entry list from ``--torque-limit X`` is the number X)."""
+    if isinstance(value, (list, tuple)) and len(value) == 1:
+        value = value[0]
+    return check_torque_limit(value)
 
 
 def seed_everything(seed: int, torch_threads: int) -> None:
@@ -263,7 +274,7 @@ def train(args: TrainArgs, algo: str, algo_cls, algo_kwargs_override: dict | Non
     spec = RLEnvSpec(
         env_id=args.env_id, frame_skip=int(env_cfg["frame_skip"]), gravity_compensated=bool(env_cfg["gravity_compensated"]),
         reward_scale=float(env_cfg["reward_scale"]), algo=algo, env_kwargs={"target": "random"},
-        torque_limit=None if env_cfg.get("torque_limit") is None else float(env_cfg["torque_limit"]),
+        torque_limit=_torque_limit(env_cfg.get("torque_limit")),
         shaping=str(env_cfg.get("shaping", "none")),
     )
     n_envs = int(env_cfg["n_envs"])

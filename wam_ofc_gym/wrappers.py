@@ -6,8 +6,8 @@ change the units the agent works in:
 * :class:`GravityCompensatedAction` (optional): the agent's torque is added to the gravity compensation
   g(q) at the decision step, so that the zero action holds the arm still. The env still applies, clips and
   costs the *full* torque g(q) + a (N m), so the cost is unchanged.
-* :class:`TorqueLimit` (optional): narrows the agent's torque box to +-``torque_limit`` N m per joint (never
-  wider than the actuator's ``ctrlrange``). A units choice that sets the size of the agent's exploration
+* :class:`TorqueLimit` (optional): narrows the agent's torque box to +-``torque_limit`` N m, one number for
+  every joint or one per joint (never wider than the actuator's ``ctrlrange``). A units choice that sets the size of the agent's exploration
   noise; ILQG's plans stay within ~11 N m of g(q) on the 4-DoF targets, so 15 N m loses nothing there.
 * gymnasium's ``RescaleAction`` maps the agent's [-1, 1]^nu (float32) onto the torque box (N m), as SB3's
   ``check_env`` asks.
@@ -84,12 +84,40 @@ class GravityCompensatedAction(gym.ActionWrapper):
         return np.asarray(action, dtype=np.float64) + gravity_compensation(self._model, q, self._scratch)
 
 
-def limited_box(low, high, limit: float | None) -> tuple[np.ndarray, np.ndarray]:
-    """The torque box [max(low, -limit), min(high, limit)] (N m, float64); ``limit=None``: [low, high]."""
+def check_torque_limit(limit, name: str = "torque_limit"):
+    """``limit`` checked: ``None``, a finite number > 0 (N m, every joint) or a non-empty list of them (one per
+    joint, N m); returns it as ``None``, a float or a list of floats (JSON-ready).
+
+    Raises:
+        TypeError / ValueError: anything else, naming ``name`` and the allowed range.
+    """
+    from .config import check_array, check_float
+
+    if limit is None:
+        return None
+    if isinstance(limit, (list, tuple, np.ndarray)):
+        arr = check_array(limit, name, low=0.0, low_open=True, unit="N m")
+        if arr.ndim != 1 or arr.size == 0:
+            raise ValueError(f"{name} must be a number or a flat list of one number > 0 per joint (N m), got {limit!r}")
+        return [float(v) for v in arr]
+    return check_float(limit, name, low=0.0, low_open=True, unit="N m")
+
+
+def limited_box(low, high, limit) -> tuple[np.ndarray, np.ndarray]:
+    """The torque box [max(low, -limit), min(high, limit)] (N m, float64); ``limit``: ``None`` ([low, high]), a
+    number (every joint) or a (nu,) sequence (per joint), N m, as :func:`check_torque_limit` accepts.
+
+    Raises:
+        ValueError: a per-joint ``limit`` whose length is not the box's nu.
+    """
     low, high = np.asarray(low, dtype=np.float64), np.asarray(high, dtype=np.float64)
+    limit = check_torque_limit(limit)
     if limit is None:
         return low.copy(), high.copy()
-    return np.maximum(low, -float(limit)), np.minimum(high, float(limit))
+    lim = np.asarray(limit, dtype=np.float64)
+    if lim.ndim == 1 and lim.shape != low.shape:
+        raise ValueError(f"torque_limit has {lim.size} per-joint values but the env has {low.size} joints (N m)")
+    return np.maximum(low, -lim), np.minimum(high, lim)
 
 
 class TorqueLimit(gym.ActionWrapper):
@@ -98,13 +126,12 @@ class TorqueLimit(gym.ActionWrapper):
     Args:
         env: an env with a Box torque action space (N m), e.g. the raw env or :class:`GravityCompensatedAction`.
         limit: > 0, the largest torque magnitude the agent may ask for, N m (relative to g(q) when wrapped
-            around :class:`GravityCompensatedAction`).
+            around :class:`GravityCompensatedAction`): one number for every joint or a (nu,) list, one per joint
+            (a box sized to each joint's torques, e.g. the light wrist of the 7-DoF arm).
     """
 
-    def __init__(self, env: gym.Env, limit: float):
+    def __init__(self, env: gym.Env, limit):
         super().__init__(env)
-        if not (isinstance(limit, (int, float, np.floating, np.integer)) and np.isfinite(limit) and limit > 0):
-            raise ValueError(f"torque_limit must be a finite number > 0 (N m), got {limit!r}")
         box = env.action_space
         self._low, self._high = limited_box(box.low, box.high, limit)
         self.action_space = gym.spaces.Box(self._low.astype(box.dtype), self._high.astype(box.dtype), dtype=box.dtype)
@@ -186,8 +213,8 @@ class RLEnvSpec:
         act_dim: number of actions (joint torques).
         algo: SB3 algorithm name (``"sac"``, ``"ppo"``), used to pick the class at load time.
         env_kwargs: other kwargs passed to ``gym.make`` (e.g. ``{"target": "random"}`` for training).
-        torque_limit: the agent's torque box, +-N m per joint (:class:`TorqueLimit`); ``None``: the
-            actuators' ``ctrlrange``.
+        torque_limit: the agent's torque box, +-N m (:class:`TorqueLimit`): one number for every joint or a
+            list of one per joint; ``None``: the actuators' ``ctrlrange``.
         shaping: potential-based shaping used in training (:class:`PotentialShaping`), one of
             :data:`SHAPING`; it never changes how the trained agent acts.
     """
@@ -200,7 +227,7 @@ class RLEnvSpec:
     act_dim: int | None = None
     algo: str = "sac"
     env_kwargs: dict = field(default_factory=dict)
-    torque_limit: float | None = None
+    torque_limit: float | list[float] | None = None
     shaping: str = "none"
 
     def __post_init__(self):
@@ -221,8 +248,7 @@ class RLEnvSpec:
             raise ValueError(f"algo must be one of {list(ALGOS)}, got {self.algo!r}")
         if not isinstance(self.env_kwargs, dict) or not all(isinstance(k, str) for k in self.env_kwargs):
             raise TypeError(f"env_kwargs must be a dict of gym.make keyword arguments, got {self.env_kwargs!r}")
-        if self.torque_limit is not None:
-            check_float(self.torque_limit, "torque_limit", low=0.0, low_open=True, unit="N m")
+        self.torque_limit = check_torque_limit(self.torque_limit)
         if self.shaping not in SHAPING:
             raise ValueError(f"shaping must be one of {list(SHAPING)}, got {self.shaping!r}")
         for key in ("frame_skip", "env_id"):
@@ -311,7 +337,7 @@ def make_rl_env(
     *,
     frame_skip: int = 10,
     gravity_compensated: bool = False,
-    torque_limit: float | None = None,
+    torque_limit: float | list[float] | None = None,
     shaping: str = "none",
     reward_scale: float | None = None,
     monitor: bool = True,
@@ -324,7 +350,8 @@ def make_rl_env(
         env_id: a registered WAM env id.
         frame_skip: plant steps (2 ms) per agent decision; must divide the env's horizon.
         gravity_compensated: wrap with :class:`GravityCompensatedAction`.
-        torque_limit: wrap with :class:`TorqueLimit` (N m; ``None``: the full ``ctrlrange``).
+        torque_limit: wrap with :class:`TorqueLimit` (N m, one number or one per joint; ``None``: the full
+            ``ctrlrange``).
         shaping: one of :data:`SHAPING`; not ``"none"``: wrap with :class:`PotentialShaping`.
         reward_scale: wrap with :class:`ScaleReward` (``None``: raw reward).
         monitor: wrap with SB3's ``Monitor`` (inside the scaling, so it logs the raw -(cost)); needs
