@@ -534,11 +534,11 @@ def test_teacher_guard_replaces_or_drops_plans_that_fail_in_execution():
     """Teacher's guard executes every plan at plan time (noisy trials through the agent's box): a sound plan
     passes (nothing recorded); a plan whose feedback is reversed (u = ū − L (x − x̄), which the trial noise drives
     unstable, as a 7-DoF teacher plan did) is replaced by its other solve, or its target dropped when that one
-    fails too; a box that clips the plans' torques drops the target at plan time; the guard draws nothing from
+    fails too or is a poor optimum (over REPLAN_RATIO x the batch's median plan cost); a box that clips the plans' torques drops the target at plan time; the guard draws nothing from
     the run's generator."""
     import dataclasses
 
-    from train.teacher import GUARD_RATIO, GUARD_TRIALS, Teacher
+    from train.teacher import GUARD_RATIO, GUARD_TRIALS, REPLAN_RATIO, Teacher
     from wam_ofc_gym.library import install_plan
     from wam_ofc_gym.tasks import target_set
 
@@ -549,16 +549,17 @@ def test_teacher_guard_replaces_or_drops_plans_that_fail_in_execution():
     trials = np.repeat(teacher.targets, GUARD_TRIALS, axis=0)
     assert np.mean(teacher.teacher_costs(trials, teacher._guard_seeds(0))) < 1.1 * good.cost
     reversed_ = dataclasses.replace(good, K=-good.K)
-    for other, action in ((good, "replaced"), (reversed_, "dropped")):
+    poor = good.cost / (1.01 * REPLAN_RATIO)  # a batch median under which the sound other solve is a poor optimum
+    for other, median, action in ((good, good.cost, "replaced"), (reversed_, good.cost, "dropped"), (good, poor, "dropped")):
         plans = [reversed_]
         install_plan(teacher.policy, reversed_)
-        keep = teacher._guard_batch(teacher.targets, plans, 0, {0: other}, {})
+        keep = teacher._guard_batch(teacher.targets, plans, 0, {0: other}, {}, median)
         rec = teacher.guarded[-1]
         assert rec["action"] == action and keep.tolist() == [action == "replaced"]
         assert rec["executed"] > 100 * GUARD_RATIO * good.cost, rec
         assert plans[0] is (good if action == "replaced" else reversed_)
-        assert (rec["other_executed"] <= GUARD_RATIO * good.cost) == (action == "replaced")
-    assert len(teacher.guarded) == 2
+        assert (rec["other_executed"] <= GUARD_RATIO * good.cost) == (other is good)
+    assert len(teacher.guarded) == 3
 
     rng = np.random.default_rng(3)
     tight = Teacher(dataclasses.replace(spec, torque_limit=3.0), 1, rng, workers=0)  # ILQG's plans need ~11 N m
@@ -570,6 +571,18 @@ def test_teacher_guard_replaces_or_drops_plans_that_fail_in_execution():
     ref = np.random.default_rng(3)
     target_set(1, ref, "sobol")
     assert rng.random() == ref.random()
+
+
+def test_bc_scale_is_each_joints_label_std_with_a_floor():
+    """--bc-normalize's per-joint scale: the std of each joint's labels, and BC_SCALE_FLOOR for a joint whose labels
+    hardly vary (so its weight 1 / s^2 stays bounded)."""
+    from train.guided import BC_SCALE_FLOOR, bc_scale
+
+    rng = np.random.default_rng(0)
+    labels = np.column_stack([rng.normal(0, 0.3, 20000), rng.normal(0.5, 0.05, 20000), np.full(20000, 0.2)])
+    s = bc_scale(labels)
+    np.testing.assert_allclose(s[:2], [0.3, 0.05], rtol=0.03)
+    assert s[2] == BC_SCALE_FLOOR
 
 
 def test_guided_rejects_negative_hard_targets(tmp_path):
@@ -593,7 +606,9 @@ def test_guided_env_defaults_per_arm(tmp_path):
     four = resolve_env_defaults(parse_args(Args, []))
     assert (four.total_timesteps, four.augment) == (1200000, 0)
     seven = resolve_env_defaults(parse_args(Args, ["--env-id", "WamReach7-v0"]))
-    assert (seven.total_timesteps, seven.augment) == (0, 2) == tuple(ENV_DEFAULTS["WamReach7-v0"].values())
+    assert (seven.total_timesteps, seven.augment) == (0, 2)
+    assert {k: getattr(seven, k) for k in ENV_DEFAULTS["WamReach7-v0"]} == ENV_DEFAULTS["WamReach7-v0"]
+    assert four.bc_normalize is False and resolve_env_defaults(parse_args(Args, ["--bc-normalize"])).bc_normalize
     given = resolve_env_defaults(parse_args(Args, ["--env-id", "WamReach7-v0", "--total-timesteps", "5", "--augment", "0"]))
     assert (given.total_timesteps, given.augment) == (5, 0)
     with pytest.raises(ValueError, match="augment must be >= 0"):

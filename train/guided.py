@@ -114,6 +114,10 @@ class Args(TrainArgs):
     bc_steps: int = 20000
     """Adam minibatch steps of the imitation fit per round, over the data aggregated so far (on 64 targets'
     first round about 500 passes, on eight rounds' data about 60)"""
+    bc_normalize: bool | None = None
+    """weigh each joint's squared imitation error by 1 / s_j^2, s_j the std of the teacher's round-0 labels of joint
+    j (agent units, at least :data:`BC_SCALE_FLOOR`), so that the light joints' small torques are fitted as
+    closely, relative to their range, as the heavy ones'; unset: the env's entry of :data:`ENV_DEFAULTS`"""
     bc_lr: float = 1e-3
     """Adam learning rate at the start of each round's imitation fit, annealed to 0 over --bc-steps (cosine)"""
     time_features: bool = True
@@ -158,8 +162,12 @@ class Args(TrainArgs):
 #: (seed 1 before the warm-start fix, ``reference/rl/wam7_augment/`` ``aug0`` / ``aug2``), and PPO
 #: from a 7-DoF imitation raised it (the earlier ``guided_wam7_s1`` run: 18869 at the imitation, 122328 at 400k, in
 #: its ``agents/guided_wam7_s1.train.json`` before commit de898b8 replaced the agent).
-ENV_DEFAULTS = {"WamReach4-v0": {"total_timesteps": 1200000, "augment": 0},
-                "WamReach7-v0": {"total_timesteps": 0, "augment": 2}}
+ENV_DEFAULTS = {"WamReach4-v0": {"total_timesteps": 1200000, "augment": 0, "bc_normalize": False},
+                "WamReach7-v0": {"total_timesteps": 0, "augment": 2, "bc_normalize": False}}
+
+#: Smallest per-joint label scale of ``--bc-normalize`` (agent units): a joint whose labels hardly vary is not
+#: fitted more closely than 1 % of its box.
+BC_SCALE_FLOOR = 0.01
 
 
 def resolve_env_defaults(args: Args) -> Args:
@@ -169,7 +177,7 @@ def resolve_env_defaults(args: Args) -> Args:
 
     defaults = ENV_DEFAULTS.get(args.env_id, ENV_DEFAULTS["WamReach4-v0"])
     out = dataclasses.replace(args, **{k: v for k, v in defaults.items() if getattr(args, k) is None})
-    for name in defaults:
+    for name in ("total_timesteps", "augment"):
         if getattr(out, name) < 0:
             raise ValueError(f"{name} must be >= 0, got {getattr(out, name)!r}")
     return out
@@ -204,6 +212,12 @@ def _fit(params, loss_fn, n: int, steps: int, batch: int, lr: float, seed: int, 
             recent.append((loss.item(), len(idx)))
             done += 1
     return sum(v * k for v, k in recent) / sum(k for _, k in recent) if recent else float("nan")
+
+
+def bc_scale(labels: np.ndarray) -> np.ndarray:
+    """(nu,) per-joint scale of ``--bc-normalize``: the std of the (M, nu) teacher labels (agent units), at least
+    :data:`BC_SCALE_FLOOR`."""
+    return np.maximum(np.asarray(labels, dtype=np.float64).std(axis=0), BC_SCALE_FLOOR)
 
 
 def make_pretrain(args: Args):
@@ -252,10 +266,13 @@ def make_pretrain(args: Args):
             data_a.append(a)
             O = torch.as_tensor(np.concatenate(data_o), dtype=torch.float32)
             A = torch.as_tensor(np.concatenate(data_a), dtype=torch.float32)
+            if r == 0:
+                scale = bc_scale(data_a[0]) if args.bc_normalize else np.ones(A.shape[1])
+                inv = torch.as_tensor(1.0 / scale, dtype=torch.float32)
 
             def bc_loss(idx):
                 mean = policy.get_distribution(O[idx]).distribution.mean
-                return ((mean - A[idx]) ** 2).mean()
+                return (((mean - A[idx]) * inv) ** 2).mean()
 
             loss = _fit(actor, bc_loss, len(O), args.bc_steps, args.bc_batch, args.bc_lr, args.seed + r, cosine=True)
             worst = sorted(teacher.episode_costs, key=lambda e: -e[1])[:WORST_EPISODES]
@@ -274,6 +291,7 @@ def make_pretrain(args: Args):
         spec.save(run / "agent_init.zip")
         return {"targets": teacher.targets.round(6).tolist(), "plan_time_s": round(t_plan, 1), "replanned": teacher.replanned,
                 "guarded": teacher.guarded, "plan_cost_mean": round(float(np.mean(teacher.plan_costs)), 2), "dagger": rounds,
+                "bc_scale": np.round(scale, 5).tolist() if args.bc_normalize else None,
                 "critic_mse": critic}
 
     return pretrain

@@ -18,7 +18,8 @@ REPLAN_RATIO = 2.0
 #: The guard of :class:`Teacher`: every plan is executed at plan time on :data:`GUARD_TRIALS` episodes with the trial
 #: perturbations, through the agent's box exactly as its labels are applied; a plan whose mean executed cost is
 #: more than :data:`GUARD_RATIO` times its planned cost fails (its feedback the noise drives unstable, or torques
-#: the box clips). Its other solve (directly on the stiction model) replaces it if that one passes, else the target
+#: the box clips). Its other solve (directly on the stiction model) replaces it if that one passes and costs at most
+#: :data:`REPLAN_RATIO` times the batch's median plan (a poorer optimum would teach a poor reach), else the target
 #: is dropped from the teacher's set. The trials' seeds come from their own stream per target index
 #: (:data:`GUARD_STREAM`), so the guard draws nothing from the run's generator: where no plan fails the teacher
 #: (and the run) is the same as without it.
@@ -137,7 +138,7 @@ class Teacher:
         for plan in plans:
             install_plan(self.policy, plan)
         if self._guard and plans:
-            keep = self._guard_batch(targets, plans, first, others, direct)
+            keep = self._guard_batch(targets, plans, first, others, direct, float(np.median([p.cost for p in plans])))
             targets, plans = targets[keep], [p for p, k in zip(plans, keep) if k]
         self.targets = np.concatenate([self.targets, targets])
         self.plans += plans
@@ -146,9 +147,12 @@ class Teacher:
     def _guard_seeds(self, index: int) -> list[int]:
         return [int(s) for s in np.random.default_rng([GUARD_STREAM, index]).integers(2**31, size=GUARD_TRIALS)]
 
-    def _guard_batch(self, targets: np.ndarray, plans: list, first: int, others: dict, direct: dict) -> np.ndarray:
+    def _guard_batch(self, targets: np.ndarray, plans: list, first: int, others: dict, direct: dict,
+                     median: float) -> np.ndarray:
         """The guard (:data:`GUARD_RATIO`) on a batch of installed ``plans`` of ``targets`` (indices from
         ``first``); ``others``: the other solve of some targets (more are solved here with ``direct`` options).
+        A failing plan is replaced by its other solve only if that one passes and is no poor optimum (its cost
+        at most :data:`REPLAN_RATIO` times ``median``, the batch's median plan cost); else its target is dropped.
         Replaces failing plans in ``plans`` in place, records each failure in ``guarded`` and returns the (n,)
         mask of the targets kept."""
         from wam_ofc_gym.library import install_plan
@@ -168,7 +172,7 @@ class Teacher:
             alt = others[i]
             install_plan(self.policy, alt)
             alt_cost = executed(i)
-            passed = alt_cost <= GUARD_RATIO * alt.cost
+            passed = alt_cost <= GUARD_RATIO * alt.cost and alt.cost <= REPLAN_RATIO * median
             self.guarded.append({"target": first + i, "pos": targets[i].round(6).tolist(),
                                  "plan_cost": round(plans[i].cost, 2),
                                  "executed": round(costs[i], 1), "other_plan_cost": round(alt.cost, 2),
