@@ -161,7 +161,9 @@ class Args(TrainArgs):
 #: student rollouts diverge; the augmented labels lowered the imitation's held-out mean cost from 7088 to 1876
 #: (seed 1 before the warm-start fix, ``reference/rl/wam7_augment/`` ``aug0`` / ``aug2``), and PPO
 #: from a 7-DoF imitation raised it (the earlier ``guided_wam7_s1`` run: 18869 at the imitation, 122328 at 400k, in
-#: its ``agents/guided_wam7_s1.train.json`` before commit de898b8 replaced the agent).
+#: its ``agents/guided_wam7_s1.train.json`` before commit de898b8 replaced the agent). ``bc_normalize`` is off on both:
+#: on the 7-DoF arm it lowered seed 1's held-out mean but raised its median and paper-target costs
+#: (``reference/rl/wam7_norm/``).
 ENV_DEFAULTS = {"WamReach4-v0": {"total_timesteps": 1200000, "augment": 0, "bc_normalize": False},
                 "WamReach7-v0": {"total_timesteps": 0, "augment": 2, "bc_normalize": False}}
 
