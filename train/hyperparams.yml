@@ -7,7 +7,7 @@ defaults: &defaults
     frame_skip: 10            # 20 ms decisions, 80 per 1.6 s episode
     gravity_compensated: true # agent torque relative to g(q) (the cost still counts the full torque)
     reward_scale: 0.001       # learning only; evaluation uses the raw cost
-    torque_limit: null        # N m, the agent's box about g(q); null: the actuators' ctrlrange
+    torque_limit: null        # N m, the agent's box about g(q), one number or a list of one per joint; null: the actuators' ctrlrange
     shaping: none             # potential-based shaping: none, position or terminal
     n_envs: 2
 
