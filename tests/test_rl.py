@@ -534,8 +534,8 @@ def test_teacher_guard_replaces_or_drops_plans_that_fail_in_execution():
     """Teacher's guard executes every plan at plan time (noisy trials through the agent's box): a sound plan
     passes (nothing recorded); a plan whose feedback is reversed (u = ū − L (x − x̄), which the trial noise drives
     unstable, as a 7-DoF teacher plan did) is replaced by its other solve, or its target dropped when that one
-    fails too or is a poor optimum (over REPLAN_RATIO x the batch's median plan cost); a box that clips the plans' torques drops the target at plan time; the guard draws nothing from
-    the run's generator."""
+    fails too or is a poor optimum (over REPLAN_RATIO x the batch's median plan cost); a box that clips the plans'
+    torques drops the target at plan time; the guard draws nothing from the run's generator."""
     import dataclasses
 
     from train.teacher import GUARD_RATIO, GUARD_TRIALS, REPLAN_RATIO, Teacher
@@ -549,16 +549,17 @@ def test_teacher_guard_replaces_or_drops_plans_that_fail_in_execution():
     trials = np.repeat(teacher.targets, GUARD_TRIALS, axis=0)
     assert np.mean(teacher.teacher_costs(trials, teacher._guard_seeds(0))) < 1.1 * good.cost
     reversed_ = dataclasses.replace(good, K=-good.K)
-    poor = good.cost / (1.01 * REPLAN_RATIO)  # a batch median under which the sound other solve is a poor optimum
-    for other, median, action in ((good, good.cost, "replaced"), (reversed_, good.cost, "dropped"), (good, poor, "dropped")):
+    # the sound feedback with a cost over REPLAN_RATIO x the batch's median (reversed_'s, good.cost): a poor optimum
+    poor = dataclasses.replace(good, cost=1.01 * REPLAN_RATIO * good.cost)
+    for other, action in ((good, "replaced"), (reversed_, "dropped"), (poor, "dropped")):
         plans = [reversed_]
         install_plan(teacher.policy, reversed_)
-        keep = teacher._guard_batch(teacher.targets, plans, 0, {0: other}, {}, median)
+        keep = teacher._guard_batch(teacher.targets, plans, 0, {0: other}, {})
         rec = teacher.guarded[-1]
         assert rec["action"] == action and keep.tolist() == [action == "replaced"]
         assert rec["executed"] > 100 * GUARD_RATIO * good.cost, rec
         assert plans[0] is (good if action == "replaced" else reversed_)
-        assert (rec["other_executed"] <= GUARD_RATIO * good.cost) == (other is good)
+        assert (rec["other_executed"] <= GUARD_RATIO * good.cost) == (other is not reversed_)
     assert len(teacher.guarded) == 3
 
     rng = np.random.default_rng(3)

@@ -252,6 +252,7 @@ def make_pretrain(args: Args):
 
         actor = list(policy.mlp_extractor.policy_net.parameters()) + list(policy.action_net.parameters())
         data_o, data_a, rounds = [], [], []
+        scale = inv = None  # --bc-normalize: per-joint label scales from round 0's teacher labels, their inverses
         hard_rng = np.random.default_rng([args.seed, HARD_STREAM])  # its own stream: off, the run is unchanged
         augment = (args.augment, (args.augment_q_std, args.augment_qd_std))
         for r in range(args.dagger_rounds):
@@ -268,13 +269,13 @@ def make_pretrain(args: Args):
             data_a.append(a)
             O = torch.as_tensor(np.concatenate(data_o), dtype=torch.float32)
             A = torch.as_tensor(np.concatenate(data_a), dtype=torch.float32)
-            if r == 0:
-                scale = bc_scale(data_a[0]) if args.bc_normalize else np.ones(A.shape[1])
+            if r == 0 and args.bc_normalize:
+                scale = bc_scale(data_a[0])
                 inv = torch.as_tensor(1.0 / scale, dtype=torch.float32)
 
             def bc_loss(idx):
-                mean = policy.get_distribution(O[idx]).distribution.mean
-                return (((mean - A[idx]) * inv) ** 2).mean()
+                err = policy.get_distribution(O[idx]).distribution.mean - A[idx]
+                return ((err if inv is None else err * inv) ** 2).mean()
 
             loss = _fit(actor, bc_loss, len(O), args.bc_steps, args.bc_batch, args.bc_lr, args.seed + r, cosine=True)
             worst = sorted(teacher.episode_costs, key=lambda e: -e[1])[:WORST_EPISODES]
@@ -293,7 +294,7 @@ def make_pretrain(args: Args):
         spec.save(run / "agent_init.zip")
         return {"targets": teacher.targets.round(6).tolist(), "plan_time_s": round(t_plan, 1), "replanned": teacher.replanned,
                 "guarded": teacher.guarded, "plan_cost_mean": round(float(np.mean(teacher.plan_costs)), 2), "dagger": rounds,
-                "bc_scale": np.round(scale, 5).tolist() if args.bc_normalize else None,
+                "bc_scale": None if scale is None else np.round(scale, 5).tolist(),
                 "critic_mse": critic}
 
     return pretrain

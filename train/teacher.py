@@ -138,7 +138,7 @@ class Teacher:
         for plan in plans:
             install_plan(self.policy, plan)
         if self._guard and plans:
-            keep = self._guard_batch(targets, plans, first, others, direct, float(np.median([p.cost for p in plans])))
+            keep = self._guard_batch(targets, plans, first, others, direct)
             targets, plans = targets[keep], [p for p, k in zip(plans, keep) if k]
         self.targets = np.concatenate([self.targets, targets])
         self.plans += plans
@@ -147,12 +147,11 @@ class Teacher:
     def _guard_seeds(self, index: int) -> list[int]:
         return [int(s) for s in np.random.default_rng([GUARD_STREAM, index]).integers(2**31, size=GUARD_TRIALS)]
 
-    def _guard_batch(self, targets: np.ndarray, plans: list, first: int, others: dict, direct: dict,
-                     median: float) -> np.ndarray:
+    def _guard_batch(self, targets: np.ndarray, plans: list, first: int, others: dict, direct: dict) -> np.ndarray:
         """The guard (:data:`GUARD_RATIO`) on a batch of installed ``plans`` of ``targets`` (indices from
         ``first``); ``others``: the other solve of some targets (more are solved here with ``direct`` options).
         A failing plan is replaced by its other solve only if that one passes and is no poor optimum (its cost
-        at most :data:`REPLAN_RATIO` times ``median``, the batch's median plan cost); else its target is dropped.
+        at most :data:`REPLAN_RATIO` times the median cost of ``plans`` as given); else its target is dropped.
         Replaces failing plans in ``plans`` in place, records each failure in ``guarded`` and returns the (n,)
         mask of the targets kept."""
         from wam_ofc_gym.library import install_plan
@@ -161,6 +160,7 @@ class Teacher:
             return float(np.mean(self.teacher_costs(np.repeat(targets[i:i + 1], GUARD_TRIALS, axis=0),
                                                     self._guard_seeds(first + i))))
 
+        median = float(np.median([p.cost for p in plans]))  # before any replacement below
         costs = [executed(i) for i in range(len(plans))]
         bad = [i for i, (p, c) in enumerate(zip(plans, costs)) if not c <= GUARD_RATIO * p.cost]
         need = [i for i in bad if i not in others]

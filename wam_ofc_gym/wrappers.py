@@ -7,8 +7,9 @@ change the units the agent works in:
   g(q) at the decision step, so that the zero action holds the arm still. The env still applies, clips and
   costs the *full* torque g(q) + a (N m), so the cost is unchanged.
 * :class:`TorqueLimit` (optional): narrows the agent's torque box to +-``torque_limit`` N m, one number for
-  every joint or one per joint (never wider than the actuator's ``ctrlrange``). A units choice that sets the size of the agent's exploration
-  noise; ILQG's plans stay within ~11 N m of g(q) on the 4-DoF targets, so 15 N m loses nothing there.
+  every joint or one per joint (never wider than the actuator's ``ctrlrange``). A units choice that sets the
+  size of the agent's exploration noise; ILQG's plans stay within ~11 N m of g(q) on the 4-DoF targets, so
+  15 N m loses nothing there.
 * gymnasium's ``RescaleAction`` maps the agent's [-1, 1]^nu (float32) onto the torque box (N m), as SB3's
   ``check_env`` asks.
 * :class:`PotentialShaping` (optional, learning only): adds F = Phi(s') - Phi(s) with the potential
