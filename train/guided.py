@@ -69,6 +69,10 @@ class Args(TrainArgs):
 
     n_targets: int = 64
     """training targets with one ILQG plan each"""
+    teacher_seed: int | None = None
+    """seed of the teacher's target draw (unset: --seed). Runs with the same --teacher-seed and other --seed
+    values imitate the same teacher plans with other network inits and DAgger episodes: the members of an
+    ensemble (``python -m train.ensemble``)"""
     target_design: str = "sobol"
     """how the training targets fill the box (wam_ofc_gym.tasks.target_set): "sobol" (a scrambled Sobol set:
     fewer held-out targets far from every training target, where imitations fail) or "uniform" (independent
@@ -233,9 +237,13 @@ def make_pretrain(args: Args):
         import torch
 
         rng = np.random.default_rng(args.seed)
+        # the teacher's targets come from the run's generator (its DAgger episodes continue it) unless
+        # --teacher-seed names another; then DAgger's generator is the run's own, untouched by the draw
+        same = args.teacher_seed is None or args.teacher_seed == args.seed
+        t_rng = rng if same else np.random.default_rng(args.teacher_seed)
         t0 = time.time()
         reserve = args.hard_targets * max(0, args.dagger_rounds - 1)
-        teacher = Teacher(spec, args.n_targets, rng, **where, refine=args.teacher_refine, design=args.target_design,
+        teacher = Teacher(spec, args.n_targets, t_rng, **where, refine=args.teacher_refine, design=args.target_design,
                           reserve=reserve, guard=args.teacher_guard)
         t_plan = time.time() - t0
         costs = np.array(teacher.plan_costs)

@@ -82,7 +82,8 @@ def training_record(run: Path, name: str, zip_bytes: bytes) -> dict:
         json.loads((run / "summary.json").read_text())
     chosen = next(c for c in sel["candidates"] if c["file"] == sel["selected"])
     pre = summary.get("pretrain", {})
-    decisions = _decisions(sel["selected"], summary["decisions"])
+    decisions = summary["selected_decisions"] if summary.get("members") else \
+        _decisions(sel["selected"], summary["decisions"])  # train.ensemble: its members' selected decisions summed
     curve = [[_decisions(c["file"], summary["decisions"]), c["validation_mean_cost"]] for c in sel["candidates"]]
     evals = run / "evaluations.npz"
     paper_curve = []

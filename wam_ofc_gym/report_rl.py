@@ -207,7 +207,8 @@ def ratio_summary(agent, ilqg, targets, reached=None) -> dict:
 #: Runs scored beside ILQG on the held-out episodes (README block ``rl_runs``): the 7-DoF arm's runs with the
 #: teacher's guard (``wam7_guard``: the +-25 N m box on every joint; ``wam7_box``: a per-joint box, ``--torque-limit``;
 #: ``wam7_norm``: ``--bc-normalize``) and PPO from scratch, each set a directory of ``<set>__sN.{args,selection,summary}.json``.
-RL_RUN_DIRS = (Path("rl") / "wam7_guard", Path("rl") / "wam7_box", Path("rl") / "wam7_norm", Path("rl") / "scratch")
+RL_RUN_DIRS = (Path("rl") / "wam7_guard", Path("rl") / "wam7_box", Path("rl") / "wam7_norm", Path("rl") / "scratch",
+               Path("rl") / "deep4", Path("rl") / "ens4", Path("rl") / "ens7")
 
 _ENV_TASK = {"WamReach4-v0": "wam4", "WamReach7-v0": "wam7"}
 
@@ -257,6 +258,8 @@ def runs_table(directories: list, heldout: dict, results: dict) -> str:
                                for t, c in chosen["paper_costs"].items())
             at = {"agent_bc.zip": "imitation", "agent.zip": f"{summary.get('decisions', 0) / 1e3:.0f}k (last)"}.get(
                 chosen["file"], f"{(checkpoint_decisions(chosen['file']) or 0) / 1e3:.0f}k")
+            if summary.get("members"):  # train.ensemble's agent
+                at = f"ensemble of {summary['members']}"
             rate = summary.get("decisions_per_s", 0)
             out.append(f"| `{directory.name}/{name}` | {seed} | {guard} | {teacher} | {student} | "
                        f"{at} | {chosen['validation_mean_cost']:.0f} / {chosen['validation_median_cost']:.0f} "

@@ -1,0 +1,109 @@
+"""train/ensemble.py: several PPO agents averaged into one network, exactly, and loaded like any agent."""
+
+import json
+
+import numpy as np
+import pytest
+
+pytest.importorskip("stable_baselines3")
+torch = pytest.importorskip("torch")
+
+from stable_baselines3 import PPO  # noqa: E402
+
+from train.common import TrainArgs, train  # noqa: E402
+from wam_ofc_gym.policies.sb3 import SB3Policy  # noqa: E402
+
+
+def _agent(tmp_path, seed: int, net_arch, exp: str = "m"):
+    """An untrained PPO agent of WamReach4-v0 with the time-to-go features (train.common.train, 0 decisions)."""
+    import gymnasium as gym
+
+    from wam_ofc_gym.policies.features import time_features_kwargs
+
+    torch.set_num_threads(1)
+    kwargs = {"net_arch": net_arch, "activation_fn": torch.nn.ReLU, **time_features_kwargs(gym.make("WamReach4-v0"))}
+    args = TrainArgs(run_dir=str(tmp_path), progress_bar=False, eval_freq=10**9, checkpoint_freq=0, total_timesteps=0,
+                     n_envs=2, frame_skip=10, seed=seed, exp_name=exp)
+    _, run, _ = train(args, "ppo", PPO, {"n_steps": 64, "batch_size": 64, "policy_kwargs": kwargs})
+    return run / "agent.zip"
+
+
+def _means(policy: SB3Policy, obs: np.ndarray) -> np.ndarray:
+    o = torch.as_tensor(obs, dtype=torch.float32)
+    with torch.no_grad():
+        return policy.model.policy.get_distribution(o).distribution.mean.numpy()
+
+
+def test_ensemble_mean_action_is_the_members_mean(tmp_path):
+    """Two members of different widths: the combined network's mean action equals the members' mean on states
+    around the start (the members themselves differ there), its value and log std are member 0's, it loads with
+    the safe loader and drives an episode. Members of another depth or a SAC agent are refused; an existing --out
+    is kept unless --force."""
+    from train.ensemble import main, member_file
+
+    a = _agent(tmp_path, 1, [32, 32], "a")
+    b = _agent(tmp_path, 2, [16, 24], "b")
+    out = tmp_path / "ens"
+    path = main([str(a), str(b), "--out", str(out)])
+    ens, pa, pb = SB3Policy.load(path), SB3Policy.load(a), SB3Policy.load(b)
+    env = ens.make_env()
+    obs0, _ = env.reset(seed=0)
+    obs = obs0 + np.random.default_rng(0).normal(0.0, 0.3, size=(128, obs0.size))
+    obs[:, ens.layout.slices["phase"]] = np.random.default_rng(1).uniform(0, 1, size=(128, 1))
+    ma, mb = _means(pa, obs), _means(pb, obs)
+    assert np.abs(ma - mb).max() > 1e-3  # different inits: the check below is not trivially met
+    np.testing.assert_allclose(_means(ens, obs), (ma + mb) / 2, atol=1e-5)
+    o = torch.as_tensor(obs, dtype=torch.float32)
+    with torch.no_grad():
+        np.testing.assert_allclose(ens.model.policy.predict_values(o).numpy(), pa.model.policy.predict_values(o).numpy(),
+                                   atol=1e-6)
+    np.testing.assert_array_equal(ens.model.policy.log_std.detach().numpy(), pa.model.policy.log_std.detach().numpy())
+    assert ens.model.policy_kwargs["net_arch"] == {"pi": [48, 56], "vf": [32, 32]}
+    from train.evaluate import run_episode
+
+    assert np.isfinite(run_episode(env, ens, "center")["total_cost"])
+    record = json.loads((out / "args.json").read_text())
+    assert [m["file"] for m in record["members"]] == [str(a), str(b)] and record["args"]["seed"] == 1
+    assert json.loads((out / "summary.json").read_text())["members"] == 2
+
+    deep = _agent(tmp_path, 3, [16, 16, 16], "deep")
+    with pytest.raises(ValueError, match="member 1's network"):
+        main([str(a), str(deep), "--out", str(tmp_path / "bad")])
+    from stable_baselines3 import SAC
+
+    sac_args = TrainArgs(run_dir=str(tmp_path), progress_bar=False, eval_freq=10**9, checkpoint_freq=0,
+                         total_timesteps=0, n_envs=1, frame_skip=10, seed=4, exp_name="sac")
+    _, sac_run, _ = train(sac_args, "sac", SAC, {"policy_kwargs": {"net_arch": [16, 16]}, "buffer_size": 100})
+    with pytest.raises(ValueError, match="sac agent"):
+        main([str(sac_run / "agent.zip"), str(a), "--out", str(tmp_path / "bad")])
+    assert not (tmp_path / "bad").exists()
+    before = path.read_bytes()
+    with pytest.raises(SystemExit, match="--force"):
+        main([str(b), str(a), "--out", str(out)])
+    assert path.read_bytes() == before
+    main([str(b), str(a), "--out", str(out), "--force"])
+    assert path.read_bytes() != before
+    with pytest.raises(ValueError, match="neither agent_selected.zip nor agent_bc.zip"):
+        member_file(tmp_path)
+    with pytest.raises(ValueError, match="neither a run directory nor an agent .zip"):
+        member_file(tmp_path / "missing.zip")
+
+
+def test_teacher_seed_shares_the_teacher_and_not_the_episodes(tmp_path):
+    """Two guided runs with --teacher-seed 1 and --seed 1 / 5 plan the same teacher targets, but the second draws
+    its own DAgger episodes (round 0's teacher rollouts cost otherwise) and its own network init."""
+    from train.guided import Args, main
+
+    def run(seed: int):
+        args = Args(n_targets=1, dagger_rounds=1, episodes_per_target=2, bc_steps=20, critic_episodes=0,
+                    total_timesteps=0, n_envs=2, run_dir=str(tmp_path), progress_bar=False, eval_freq=10**9,
+                    checkpoint_freq=0, exp_name="g", seed=seed, teacher_seed=1, workers=0)
+        model, _, summary = main(args=args)
+        return model, summary["pretrain"]
+
+    m1, p1 = run(1)
+    m5, p5 = run(5)
+    assert p1["targets"] == p5["targets"] and p1["plan_cost_mean"] == p5["plan_cost_mean"]
+    assert p1["dagger"][0]["rollout_mean_cost"] != p5["dagger"][0]["rollout_mean_cost"]
+    w1 = m1.policy.action_net.weight.detach().numpy()
+    assert not np.array_equal(w1, m5.policy.action_net.weight.detach().numpy())

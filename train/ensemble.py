@@ -1,0 +1,188 @@
+"""Average several PPO agents of one env into one SB3 agent: the ensemble's mean action, as one network.
+
+    python -m train.ensemble RUN_A RUN_B [...] --out runs/WamReach4-v0__ensemble__3
+
+Each member is a run directory (its ``agent_selected.zip`` when ``train.select`` has run, else its
+``agent_bc.zip``) or an agent ``.zip``. Imitations of one teacher by other network inits and DAgger episodes
+(``train.guided --teacher-seed S --seed N``) err in different places of the training box, so their mean errs
+less. The members' policy networks (same depth, same activation and features) become one network whose mean
+action is exactly the mean of theirs (:func:`combine`): the first hidden layers side by side, the later ones
+block-diagonal, the output layer the members' output layers side by side divided by their number. The value
+network and the Gaussian's log std are the first member's. The result is an ordinary ``MlpPolicy`` PPO agent,
+so ``SB3Policy.load``'s safe loader, ``train.select``, ``train.ship`` and ``wam-ofc reproduce --rl`` take it.
+
+Writes into ``--out``: ``agent.zip`` (with its sidecar), ``args.json`` (the command and the members) and
+``summary.json`` (the members' training summed: PPO decisions trained and in the selected members, PPO and
+imitation wall times); then
+``python -m train.select OUT`` scores it on the held-out targets.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import sys
+from pathlib import Path
+
+
+def member_file(path: str | Path) -> Path:
+    """The agent file of a member given as a run directory (``agent_selected.zip``, else ``agent_bc.zip``) or
+    a ``.zip``; ``ValueError`` when there is none."""
+    path = Path(path)
+    if path.is_dir():
+        for name in ("agent_selected.zip", "agent_bc.zip"):
+            if (path / name).is_file():
+                return path / name
+        raise ValueError(f"member {path} has neither agent_selected.zip nor agent_bc.zip")
+    if not path.is_file() or path.suffix != ".zip":
+        raise ValueError(f"member {path} is neither a run directory nor an agent .zip")
+    return path
+
+
+def _linears(seq) -> list:
+    from torch import nn
+
+    return [m for m in seq if isinstance(m, nn.Linear)]
+
+
+def _structure(policy) -> tuple:
+    """What members must share: activation, features extractor and its settings, policy depth."""
+    from torch import nn
+
+    acts = tuple(type(m).__name__ for m in policy.mlp_extractor.policy_net if not isinstance(m, nn.Linear))
+    fx = policy.features_extractor
+    return (acts, type(fx).__name__, json.dumps(policy.features_extractor_kwargs, sort_keys=True, default=str),
+            len(_linears(policy.mlp_extractor.policy_net)), policy.features_dim)
+
+
+def combine(models: list):
+    """One PPO model whose policy mean is the mean of the ``models``' policy means (the first model, changed in
+    place and returned).
+
+    Args:
+        models: K >= 1 SB3 PPO models with ``MlpPolicy`` of the same observation/action spaces, policy depth,
+            activation and features extractor; hidden widths may differ.
+
+    Returns:
+        The first model with the combined policy: ``net_arch = {"pi": [sum of widths per layer], "vf": the first
+        member's}``; for any observation (n, obs_dim) its distribution mean (n, act_dim), agent units, equals the
+        members' mean to float32 rounding; value network and log std are the first member's.
+
+    Raises:
+        ValueError: no models, or members with other spaces or network structure.
+    """
+    import torch
+
+    if not models:
+        raise ValueError("members: give at least one agent")
+    base = models[0]
+    pols = [m.policy for m in models]
+    for i, m in enumerate(models[1:], 1):
+        if m.observation_space != base.observation_space or m.action_space != base.action_space:
+            raise ValueError(f"member {i} has other observation/action spaces than member 0")
+        if _structure(m.policy) != _structure(pols[0]):
+            raise ValueError(f"member {i}'s network (depth, activation, features) differs from member 0's: "
+                             f"{_structure(m.policy)} against {_structure(pols[0])}")
+    layers = [_linears(p.mlp_extractor.policy_net) for p in pols]
+    widths = [sum(ls[d].out_features for ls in layers) for d in range(len(layers[0]))]
+    vf = [m.out_features for m in _linears(pols[0].mlp_extractor.value_net)]
+    kwargs = {**base.policy_kwargs, "net_arch": {"pi": widths, "vf": vf}}
+    new = base.policy_class(base.observation_space, base.action_space, base.lr_schedule, **kwargs)
+    k = len(models)
+    with torch.no_grad():
+        for d, lin in enumerate(_linears(new.mlp_extractor.policy_net)):
+            lin.weight.zero_()
+            row = col = 0
+            for ls in layers:
+                w, b = ls[d].weight, ls[d].bias
+                cols = slice(None) if d == 0 else slice(col, col + w.shape[1])  # the first layer sees all features
+                lin.weight[row:row + w.shape[0], cols] = w
+                lin.bias[row:row + w.shape[0]] = b
+                row += w.shape[0]
+                col += w.shape[1]
+        new.action_net.weight.copy_(torch.cat([p.action_net.weight for p in pols], dim=1) / k)
+        new.action_net.bias.copy_(torch.stack([p.action_net.bias for p in pols]).mean(0))
+        new.mlp_extractor.value_net.load_state_dict(pols[0].mlp_extractor.value_net.state_dict())
+        new.value_net.load_state_dict(pols[0].value_net.state_dict())
+        new.log_std.copy_(pols[0].log_std)
+    base.policy, base.policy_kwargs = new, kwargs
+    return base
+
+
+def _record(file: Path) -> dict:
+    """How a member was trained: from a shipped agent's ``<name>.train.json`` beside it, else from its run's
+    ``args.json`` / ``summary.json`` / ``selection.json`` (fields ``None`` when absent). Times in s."""
+    from wam_ofc_gym.rl_agents import checkpoint_decisions
+
+    keys = ("command", "seed", "selected", "decisions", "selected_decisions", "ppo_wall_time_s",
+            "imitation_wall_time_s", "plan_time_s")
+    shipped = file.with_suffix(".train.json")
+    if shipped.is_file():
+        t = json.loads(shipped.read_text())
+        t["imitation_wall_time_s"] = t.get("pretrain_wall_time_s")
+        return {"file": str(file), **{k: t.get(k) for k in keys}}
+    run = file.parent
+    got = {n: json.loads((run / f"{n}.json").read_text()) for n in ("args", "summary", "selection")
+           if (run / f"{n}.json").is_file()}
+    summary = got.get("summary", {})
+    selected = got.get("selection", {}).get("selected", file.name) if file.name == "agent_selected.zip" else file.name
+    steps = checkpoint_decisions(selected)
+    if steps is None:
+        steps = 0 if selected == "agent_bc.zip" else summary.get("decisions")
+    return {"file": str(file), "command": got.get("args", {}).get("command"),
+            "seed": got.get("args", {}).get("args", {}).get("seed"), "selected": selected,
+            "decisions": summary.get("decisions"), "selected_decisions": steps,
+            "ppo_wall_time_s": summary.get("wall_time_s"),
+            "imitation_wall_time_s": summary.get("pretrain", {}).get("wall_time_s"),
+            "plan_time_s": summary.get("pretrain", {}).get("plan_time_s")}
+
+
+def main(argv=None) -> Path:
+    """Command line: combine the members, write ``--out``; returns the ``agent.zip`` path."""
+    from wam_ofc_gym.fileio import atomic_open
+    from wam_ofc_gym.policies.sb3 import SB3Policy
+
+    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    p.add_argument("members", nargs="+", help="run directories (agent_selected.zip, else agent_bc.zip) or agent .zip files")
+    p.add_argument("--out", required=True, help="run directory to write (agent.zip, args.json, summary.json)")
+    p.add_argument("--force", action="store_true", help="replace an agent.zip already in --out")
+    a = p.parse_args(argv)
+    out = Path(a.out)
+    if (out / "agent.zip").exists() and not a.force:
+        raise SystemExit(f"{out / 'agent.zip'} exists; --force replaces it")
+    files = [member_file(m) for m in a.members]
+    pols = [SB3Policy.load(f) for f in files]
+    for i, pol in enumerate(pols):
+        if pol.spec.algo != "ppo":
+            raise ValueError(f"member {i} ({files[i]}) is a {pol.spec.algo} agent; train.ensemble combines PPO agents")
+        if dataclasses.asdict(pol.spec) != dataclasses.asdict(pols[0].spec):
+            raise ValueError(f"member {i} ({files[i]}) was trained with another env spec than member 0 ({files[0]})")
+    model = combine([pol.model for pol in pols])
+    records = [_record(f) for f in files]
+    out.mkdir(parents=True, exist_ok=True)
+    with atomic_open(out / "agent.zip", "wb") as f:  # an earlier agent is replaced only by a complete file
+        model.save(f)
+    pols[0].spec.save(out / "agent.zip")
+
+    def total(key: str) -> float:
+        return round(float(sum(r[key] for r in records if r[key] is not None)), 1)
+
+    command = "python -m train.ensemble " + " ".join(sys.argv[1:] if argv is None else argv)
+    with atomic_open(out / "args.json", "w") as f:
+        f.write(json.dumps({"command": command, "members": records,
+                            "args": {"seed": records[0]["seed"], "env_id": pols[0].spec.env_id},
+                            "env": {"total_timesteps": 0, "n_envs": 1}}, indent=2) + "\n")
+    summary = {"run": str(out), "algo": "ppo", "env_id": pols[0].spec.env_id, "members": len(files),
+               "decisions": int(total("decisions")), "selected_decisions": int(total("selected_decisions")),
+               "wall_time_s": total("ppo_wall_time_s"), "decisions_per_s": 0.0,
+               "torch_threads": 1, "n_envs": 1, "loadavg_1min": None,
+               "pretrain": {"wall_time_s": total("imitation_wall_time_s"), "plan_time_s": total("plan_time_s")}}
+    with atomic_open(out / "summary.json", "w") as f:
+        f.write(json.dumps(summary, indent=2) + "\n")
+    print(json.dumps(summary))
+    return out / "agent.zip"
+
+
+if __name__ == "__main__":
+    main()
