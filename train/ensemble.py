@@ -25,6 +25,8 @@ import json
 import sys
 from pathlib import Path
 
+from train.ship import _decisions, imitation_wall_time
+
 
 def member_file(path: str | Path) -> Path:
     """The agent file of a member given as a run directory (``agent_selected.zip``, else ``agent_bc.zip``) or
@@ -113,8 +115,6 @@ def combine(models: list):
 def _record(file: Path) -> dict:
     """How a member was trained: from a shipped agent's ``<name>.train.json`` beside it, else from its run's
     ``args.json`` / ``summary.json`` / ``selection.json`` (fields ``None`` when absent). Times in s."""
-    from wam_ofc_gym.rl_agents import checkpoint_decisions
-
     keys = ("command", "seed", "selected", "decisions", "selected_decisions", "ppo_wall_time_s",
             "imitation_wall_time_s", "plan_time_s")
     shipped = file.with_suffix(".train.json")
@@ -126,16 +126,13 @@ def _record(file: Path) -> dict:
     got = {n: json.loads((run / f"{n}.json").read_text()) for n in ("args", "summary", "selection")
            if (run / f"{n}.json").is_file()}
     summary = got.get("summary", {})
+    pre = summary.get("pretrain", {})
     selected = got.get("selection", {}).get("selected", file.name) if file.name == "agent_selected.zip" else file.name
-    steps = checkpoint_decisions(selected)
-    if steps is None:
-        steps = 0 if selected == "agent_bc.zip" else summary.get("decisions")
     return {"file": str(file), "command": got.get("args", {}).get("command"),
             "seed": got.get("args", {}).get("args", {}).get("seed"), "selected": selected,
-            "decisions": summary.get("decisions"), "selected_decisions": steps,
+            "decisions": summary.get("decisions"), "selected_decisions": _decisions(selected, summary.get("decisions")),
             "ppo_wall_time_s": summary.get("wall_time_s"),
-            "imitation_wall_time_s": summary.get("pretrain", {}).get("wall_time_s"),
-            "plan_time_s": summary.get("pretrain", {}).get("plan_time_s")}
+            "imitation_wall_time_s": imitation_wall_time(pre) if pre else None, "plan_time_s": pre.get("plan_time_s")}
 
 
 def main(argv=None) -> Path:
