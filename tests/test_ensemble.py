@@ -14,14 +14,15 @@ from train.common import TrainArgs, train  # noqa: E402
 from wam_ofc_gym.policies.sb3 import SB3Policy  # noqa: E402
 
 
-def _agent(tmp_path, seed: int, net_arch, exp: str = "m"):
+def _agent(tmp_path, seed: int, net_arch, exp: str = "m", activation=None):
     """An untrained PPO agent of WamReach4-v0 with the time-to-go features (train.common.train, 0 decisions)."""
     import gymnasium as gym
 
     from wam_ofc_gym.policies.features import time_features_kwargs
 
     torch.set_num_threads(1)
-    kwargs = {"net_arch": net_arch, "activation_fn": torch.nn.ReLU, **time_features_kwargs(gym.make("WamReach4-v0"))}
+    kwargs = {"net_arch": net_arch, "activation_fn": activation or torch.nn.ReLU,
+              **time_features_kwargs(gym.make("WamReach4-v0"))}
     args = TrainArgs(run_dir=str(tmp_path), progress_bar=False, eval_freq=10**9, checkpoint_freq=0, total_timesteps=0,
                      n_envs=2, frame_skip=10, seed=seed, exp_name=exp)
     _, run, _ = train(args, "ppo", PPO, {"n_steps": 64, "batch_size": 64, "policy_kwargs": kwargs})
@@ -36,9 +37,9 @@ def _means(policy: SB3Policy, obs: np.ndarray) -> np.ndarray:
 
 def test_ensemble_mean_action_is_the_members_mean(tmp_path):
     """Two members of different widths: the combined network's mean action equals the members' mean on states
-    around the start (the members themselves differ there), its value and log std are member 0's, it loads with
-    the safe loader and drives an episode. Members of another depth or a SAC agent are refused; an existing --out
-    is kept unless --force."""
+    around the start (the members themselves differ there), its value and log std are member 0's, it stores each
+    member once, it loads with the safe loader and drives an episode. A member of another depth joins; one of
+    another activation, an ensemble or a SAC agent is refused; an existing --out is kept unless --force."""
     from train.ensemble import main, member_file
 
     a = _agent(tmp_path, 1, [32, 32], "a")
@@ -58,7 +59,18 @@ def test_ensemble_mean_action_is_the_members_mean(tmp_path):
         np.testing.assert_allclose(ens.model.policy.predict_values(o).numpy(), pa.model.policy.predict_values(o).numpy(),
                                    atol=1e-6)
     np.testing.assert_array_equal(ens.model.policy.log_std.detach().numpy(), pa.model.policy.log_std.detach().numpy())
-    assert ens.model.policy_kwargs["net_arch"] == {"pi": [48, 56], "vf": [32, 32]}
+    assert ens.model.policy_kwargs["net_arch"] == {"pi": [], "vf": []}
+    assert ens.model.policy_kwargs["features_extractor_kwargs"]["hidden"] == [[32, 32], [16, 24]]
+
+    def n_params(module):
+        return sum(t.numel() for t in module.parameters())
+
+    pol_a, pol_b, fx = pa.model.policy, pb.model.policy, ens.model.policy.features_extractor
+    # each member's hidden layers once, and member 0's value network: no block stored twice
+    assert n_params(fx) == (n_params(pol_a.mlp_extractor.policy_net) + n_params(pol_b.mlp_extractor.policy_net)
+                            + n_params(pol_a.mlp_extractor.value_net))
+    width = 32 + 24 + 32  # the members' last widths and the value network's
+    assert n_params(ens.model.policy) == n_params(fx) + (width * 4 + 4) + (width + 1) + 4  # heads and log std
     from train.evaluate import run_episode
 
     assert np.isfinite(run_episode(env, ens, "center")["total_cost"])
@@ -67,8 +79,13 @@ def test_ensemble_mean_action_is_the_members_mean(tmp_path):
     assert json.loads((out / "summary.json").read_text())["members"] == 2
 
     deep = _agent(tmp_path, 3, [16, 16, 16], "deep")
+    ens3 = SB3Policy.load(main([str(a), str(b), str(deep), "--out", str(tmp_path / "ens3")]))
+    np.testing.assert_allclose(_means(ens3, obs), (ma + mb + _means(SB3Policy.load(deep), obs)) / 3, atol=1e-5)
+    tanh = _agent(tmp_path, 5, [32, 32], "tanh", activation=torch.nn.Tanh)
     with pytest.raises(ValueError, match="member 1's network"):
-        main([str(a), str(deep), "--out", str(tmp_path / "bad")])
+        main([str(a), str(tanh), "--out", str(tmp_path / "bad")])
+    with pytest.raises(ValueError, match="an ensemble is not a member"):
+        main([str(a), str(path), "--out", str(tmp_path / "bad")])
     from stable_baselines3 import SAC
 
     sac_args = TrainArgs(run_dir=str(tmp_path), progress_bar=False, eval_freq=10**9, checkpoint_freq=0,
@@ -107,3 +124,22 @@ def test_teacher_seed_shares_the_teacher_and_not_the_episodes(tmp_path):
     assert p1["dagger"][0]["rollout_mean_cost"] != p5["dagger"][0]["rollout_mean_cost"]
     w1 = m1.policy.action_net.weight.detach().numpy()
     assert not np.array_equal(w1, m5.policy.action_net.weight.detach().numpy())
+
+
+def test_ensemble_features_refuse_bad_settings():
+    """EnsembleFeatures names the bad argument: no members, a zero width, an activation outside the safe list."""
+    import gymnasium as gym
+
+    from wam_ofc_gym.policies.features import EnsembleFeatures
+
+    space = gym.spaces.Box(-1.0, 1.0, shape=(6,))
+    with pytest.raises(ValueError, match="hidden must be a non-empty list"):
+        EnsembleFeatures(space, hidden=[], value_hidden=[8])
+    with pytest.raises(ValueError, match=r"hidden\[1\] must be"):
+        EnsembleFeatures(space, hidden=[[8], [0]], value_hidden=[8])
+    with pytest.raises(ValueError, match="value_hidden must be"):
+        EnsembleFeatures(space, hidden=[[8]], value_hidden=[])
+    with pytest.raises(ValueError, match="activation must be one of"):
+        EnsembleFeatures(space, hidden=[[8]], value_hidden=[8], activation="os.system")
+    fx = EnsembleFeatures(space, hidden=[[8, 3], [5]], value_hidden=[4], activation="Tanh")
+    assert fx.features_dim == 3 + 5 + 4 and fx(torch.zeros(2, 6)).shape == (2, 12)

@@ -5,11 +5,13 @@
 Each member is a run directory (its ``agent_selected.zip`` when ``train.select`` has run, else its
 ``agent_bc.zip``) or an agent ``.zip``. Imitations of one teacher by other network inits and DAgger episodes
 (``train.guided --teacher-seed S --seed N``) err in different places of the training box, so their mean errs
-less. The members' policy networks (same depth, same activation and features) become one network whose mean
-action is exactly the mean of theirs (:func:`combine`): the first hidden layers side by side, the later ones
-block-diagonal, the output layer the members' output layers side by side divided by their number. The value
-network and the Gaussian's log std are the first member's. The result is an ordinary ``MlpPolicy`` PPO agent,
-so ``SB3Policy.load``'s safe loader, ``train.select``, ``train.ship`` and ``wam-ofc reproduce --rl`` take it.
+less. The members' policy networks (same activation and features; any depths and widths) become one network
+whose mean action is exactly the mean of theirs (:func:`combine`): an
+:class:`~wam_ofc_gym.policies.features.EnsembleFeatures` extractor holds each member's hidden layers once
+(and the first member's value network), and the output layer is the members' output layers side by side
+divided by their number. The value network and the Gaussian's log std are the first member's. The result is a
+PPO ``MlpPolicy`` agent whose extractor the safe loader knows, so ``SB3Policy.load``, ``train.select``,
+``train.ship`` and ``wam-ofc reproduce --rl`` take it.
 
 Writes into ``--out``: ``agent.zip`` (with its sidecar), ``args.json`` (the command and the members) and
 ``summary.json`` (the members' training summed: PPO decisions trained and in the selected members, PPO and
@@ -49,13 +51,27 @@ def _linears(seq) -> list:
 
 
 def _structure(policy) -> tuple:
-    """What members must share: activation, features extractor and its settings, policy depth."""
-    from torch import nn
+    """What members must share: activation, features extractor and its settings."""
+    return (policy.activation_fn.__name__, type(policy.features_extractor).__name__,
+            json.dumps(policy.features_extractor_kwargs, sort_keys=True, default=str))
 
-    acts = tuple(type(m).__name__ for m in policy.mlp_extractor.policy_net if not isinstance(m, nn.Linear))
-    fx = policy.features_extractor
-    return (acts, type(fx).__name__, json.dumps(policy.features_extractor_kwargs, sort_keys=True, default=str),
-            len(_linears(policy.mlp_extractor.policy_net)), policy.features_dim)
+
+def _check_member(i: int, model, base) -> None:
+    """``ValueError`` unless member ``i`` can join ``base`` (member 0) in an ensemble."""
+    from stable_baselines3.common.torch_layers import FlattenExtractor
+
+    from wam_ofc_gym.policies.features import TimeToGoFeatures
+
+    pol = model.policy
+    if not isinstance(pol.features_extractor, (TimeToGoFeatures, FlattenExtractor)) or not pol.share_features_extractor:
+        raise ValueError(f"member {i} has a {type(pol.features_extractor).__name__} features extractor "
+                         f"(shared: {pol.share_features_extractor}); train.ensemble combines agents with the shared "
+                         "time-to-go features or none (an ensemble is not a member)")
+    if model.observation_space != base.observation_space or model.action_space != base.action_space:
+        raise ValueError(f"member {i} has other observation/action spaces than member 0")
+    if _structure(pol) != _structure(base.policy):
+        raise ValueError(f"member {i}'s network (activation, features) differs from member 0's: "
+                         f"{_structure(pol)} against {_structure(base.policy)}")
 
 
 def combine(models: list):
@@ -63,50 +79,51 @@ def combine(models: list):
     place and returned).
 
     Args:
-        models: K >= 1 SB3 PPO models with ``MlpPolicy`` of the same observation/action spaces, policy depth,
-            activation and features extractor; hidden widths may differ.
+        models: K >= 1 SB3 PPO models with ``MlpPolicy`` of the same observation/action spaces, activation and
+            features (the time-to-go features with the same settings, or none); depths and widths may differ.
 
     Returns:
-        The first model with the combined policy: ``net_arch = {"pi": [sum of widths per layer], "vf": the first
-        member's}``; for any observation (n, obs_dim) its distribution mean (n, act_dim), agent units, equals the
-        members' mean to float32 rounding; value network and log std are the first member's.
+        The first model with an :class:`~wam_ofc_gym.policies.features.EnsembleFeatures` extractor holding
+        each member's hidden layers and the first member's value network, and ``net_arch = {"pi": [], "vf":
+        []}``: its ``action_net`` is the members' output layers side by side divided by K, its ``value_net``
+        the first member's. For any observation (n, obs_dim) the distribution mean (n, act_dim), agent units,
+        equals the members' mean to float32 rounding; value and log std are the first member's.
 
     Raises:
-        ValueError: no models, or members with other spaces or network structure.
+        ValueError: no models, or members with other spaces, activation or features.
     """
     import torch
+
+    from wam_ofc_gym.policies.features import EnsembleFeatures, TimeToGoFeatures
 
     if not models:
         raise ValueError("members: give at least one agent")
     base = models[0]
+    for i, m in enumerate(models):
+        _check_member(i, m, base)
     pols = [m.policy for m in models]
-    for i, m in enumerate(models[1:], 1):
-        if m.observation_space != base.observation_space or m.action_space != base.action_space:
-            raise ValueError(f"member {i} has other observation/action spaces than member 0")
-        if _structure(m.policy) != _structure(pols[0]):
-            raise ValueError(f"member {i}'s network (depth, activation, features) differs from member 0's: "
-                             f"{_structure(m.policy)} against {_structure(pols[0])}")
-    layers = [_linears(p.mlp_extractor.policy_net) for p in pols]
-    widths = [sum(ls[d].out_features for ls in layers) for d in range(len(layers[0]))]
-    vf = [m.out_features for m in _linears(pols[0].mlp_extractor.value_net)]
-    kwargs = {**base.policy_kwargs, "net_arch": {"pi": widths, "vf": vf}}
+    nets = [p.mlp_extractor.policy_net for p in pols]
+    value = pols[0].mlp_extractor.value_net
+    fx = pols[0].features_extractor
+    fx_kwargs = {"hidden": [[lin.out_features for lin in _linears(n)] for n in nets],
+                 "value_hidden": [lin.out_features for lin in _linears(value)],
+                 "activation": pols[0].activation_fn.__name__,
+                 "time_features": dict(pols[0].features_extractor_kwargs) if isinstance(fx, TimeToGoFeatures) else None}
+    kwargs = {**base.policy_kwargs, "net_arch": {"pi": [], "vf": []}, "features_extractor_class": EnsembleFeatures,
+              "features_extractor_kwargs": fx_kwargs}
     new = base.policy_class(base.observation_space, base.action_space, base.lr_schedule, **kwargs)
     k = len(models)
     with torch.no_grad():
-        for d, lin in enumerate(_linears(new.mlp_extractor.policy_net)):
-            lin.weight.zero_()
-            row = col = 0
-            for ls in layers:
-                w, b = ls[d].weight, ls[d].bias
-                cols = slice(None) if d == 0 else slice(col, col + w.shape[1])  # the first layer sees all features
-                lin.weight[row:row + w.shape[0], cols] = w
-                lin.bias[row:row + w.shape[0]] = b
-                row += w.shape[0]
-                col += w.shape[1]
-        new.action_net.weight.copy_(torch.cat([p.action_net.weight for p in pols], dim=1) / k)
+        for dst, src in zip(new.features_extractor.members, nets):
+            dst.load_state_dict(src.state_dict())
+        new.features_extractor.value.load_state_dict(value.state_dict())
+        n_value = fx_kwargs["value_hidden"][-1]
+        new.action_net.weight.copy_(torch.cat([p.action_net.weight / k for p in pols]
+                                              + [torch.zeros(new.action_net.weight.shape[0], n_value)], dim=1))
         new.action_net.bias.copy_(torch.stack([p.action_net.bias for p in pols]).mean(0))
-        new.mlp_extractor.value_net.load_state_dict(pols[0].mlp_extractor.value_net.state_dict())
-        new.value_net.load_state_dict(pols[0].value_net.state_dict())
+        new.value_net.weight.zero_()
+        new.value_net.weight[:, -n_value:] = pols[0].value_net.weight
+        new.value_net.bias.copy_(pols[0].value_net.bias)
         new.log_std.copy_(pols[0].log_std)
     base.policy, base.policy_kwargs = new, kwargs
     return base

@@ -1,4 +1,5 @@
-"""Time-to-go features for SB3 agents on the finite-time reaching envs (needs stable-baselines3, the ``[rl]`` extra).
+"""Features extractors of the SB3 agents on the finite-time reaching envs (needs stable-baselines3, the ``[rl]`` extra):
+the time to go, and the members of an ensemble.
 
 The env's observation carries the elapsed fraction of the horizon, ``phase`` = k / K
 (:class:`~wam_ofc_gym.envs.reach.WamReachEnv`). The ILQG reach that the guided agents imitate is fastest just
@@ -9,6 +10,9 @@ end poorly, and a student that brakes a decision late pays the terminal speed te
 time constants tau_j: features that change by order one over the last decisions, so the network can make its
 last decisions sharp. It is part of the policy network (SB3's ``features_extractor_class``), so the env, the
 observation and every controller that reads it are unchanged.
+
+:class:`EnsembleFeatures` holds the hidden layers of K policy networks (and one value network) side by side,
+so that ``train.ensemble`` can store the mean of K agents as one SB3 agent with each member stored once.
 """
 
 from __future__ import annotations
@@ -68,3 +72,67 @@ def time_features_kwargs(env: gym.Env, taus=DEFAULT_TAUS) -> dict:
             "features_extractor_kwargs": {"phase_index": int(u.obs_slices["phase"].start),
                                           "duration": float(u.horizon * u.model.opt.timestep),
                                           "taus": [float(t) for t in taus]}}
+
+
+def _mlp(n_in: int, widths: list[int], activation: type) -> torch.nn.Sequential:
+    """Linear/activation pairs of SB3's ``MlpExtractor`` layout (so its ``policy_net`` state dict loads)."""
+    layers, last = [], n_in
+    for w in widths:
+        layers += [torch.nn.Linear(last, w), activation()]
+        last = w
+    return torch.nn.Sequential(*layers)
+
+
+class EnsembleFeatures(BaseFeaturesExtractor):
+    """SB3 features extractor of an ensemble of K policy networks (``train.ensemble``): (B, n_obs) observations
+    -> (B, sum of the members' last widths + the value network's last width), each member's last hidden layer
+    side by side, then one value network's.
+
+    Each member and the value network is an MLP (Linear, activation, ...) on the same input: the observation, or
+    the observation with :class:`TimeToGoFeatures` when ``time_features`` is given. With ``net_arch`` ``{"pi": [],
+    "vf": []}`` the policy's ``action_net`` then reads the members' blocks (the members' output layers side by
+    side, divided by K: their mean action) and its ``value_net`` reads the value block. Each member is stored
+    once, so K members cost K networks (a block-diagonal ``MlpPolicy`` layer would store K² blocks).
+
+    Args:
+        observation_space: the agent's ``Box`` observation space, shape (n_obs,).
+        hidden: one list of hidden widths per member (K >= 1 lists, each non-empty, widths >= 1).
+        value_hidden: the value network's hidden widths (non-empty).
+        activation: the name of a ``torch.nn`` activation of
+            :data:`~wam_ofc_gym.policies.sb3_zip.SAFE_ACTIVATIONS` (default ``"ReLU"``).
+        time_features: keyword arguments of :class:`TimeToGoFeatures` (``phase_index``, ``duration``, ``taus``),
+            or ``None`` for the plain observation.
+
+    Raises:
+        ValueError: an empty or non-integer width list, an activation outside the allowed names, bad
+            ``time_features``.
+    """
+
+    def __init__(self, observation_space: gym.spaces.Box, hidden: list[list[int]], value_hidden: list[int],
+                 activation: str = "ReLU", time_features: dict | None = None):
+        from .sb3_zip import SAFE_ACTIVATIONS
+
+        def widths(name, ws):
+            if not isinstance(ws, (list, tuple)) or not ws or not all(
+                    isinstance(w, int) and not isinstance(w, bool) and w >= 1 for w in ws):
+                raise ValueError(f"{name} must be a non-empty list of integer widths >= 1, got {ws!r}")
+            return [int(w) for w in ws]
+
+        if not isinstance(hidden, (list, tuple)) or not hidden:
+            raise ValueError(f"hidden must be a non-empty list (one list of widths per member), got {hidden!r}")
+        hidden = [widths(f"hidden[{i}]", ws) for i, ws in enumerate(hidden)]
+        value_hidden = widths("value_hidden", value_hidden)
+        if activation not in SAFE_ACTIVATIONS:
+            raise ValueError(f"activation must be one of {', '.join(SAFE_ACTIVATIONS)}, got {activation!r}")
+        base = TimeToGoFeatures(observation_space, **time_features) if time_features is not None else None
+        n_in = base.features_dim if base is not None else int(observation_space.shape[0])
+        super().__init__(observation_space, sum(ws[-1] for ws in hidden) + value_hidden[-1])
+        act = getattr(torch.nn, activation)
+        self.base = base
+        self.members = torch.nn.ModuleList(_mlp(n_in, ws, act) for ws in hidden)
+        self.value = _mlp(n_in, value_hidden, act)
+
+    def forward(self, observations: torch.Tensor) -> torch.Tensor:
+        """(B, n_obs) -> (B, features_dim): the members' last hidden layers, then the value network's."""
+        x = self.base(observations) if self.base is not None else observations
+        return torch.cat([m(x) for m in self.members] + [self.value(x)], dim=1)

@@ -18,7 +18,8 @@ pickled one through ``custom_objects`` (SB3 then does not deserialize that entry
   beside the pickle when every entry is plain JSON except an ``activation_fn`` named in
   :data:`SAFE_ACTIVATIONS` (torch's own ``ReLU``, ``Tanh``, ...), which is then taken from ``torch.nn``, and a
   ``features_extractor_class`` named in :data:`SAFE_EXTRACTORS` (this package's
-  :class:`~wam_ofc_gym.policies.features.TimeToGoFeatures`), imported from this package.
+  :class:`~wam_ofc_gym.policies.features.TimeToGoFeatures` and
+  :class:`~wam_ofc_gym.policies.features.EnsembleFeatures`), imported from this package.
 
 Of the replaced entries only the policy class, the spaces and ``policy_kwargs`` are used to act
 (``predict``). A zip whose ``policy_kwargs`` hold any other object (a custom class, another features
@@ -43,7 +44,8 @@ SAFE_ACTIVATIONS = ("ReLU", "Tanh", "ELU", "LeakyReLU", "SiLU", "GELU", "Softplu
 
 #: Features extractors a pickled ``policy_kwargs`` may name and :func:`safe_load` rebuilds: this package's own
 #: (class path -> module, class name), with plain-JSON ``features_extractor_kwargs``.
-SAFE_EXTRACTORS = {"wam_ofc_gym.policies.features.TimeToGoFeatures": ("wam_ofc_gym.policies.features", "TimeToGoFeatures")}
+SAFE_EXTRACTORS = {f"wam_ofc_gym.policies.features.{name}": ("wam_ofc_gym.policies.features", name)
+                   for name in ("TimeToGoFeatures", "EnsembleFeatures")}
 
 
 def is_serialized(item) -> bool:
