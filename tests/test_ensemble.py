@@ -127,7 +127,8 @@ def test_teacher_seed_shares_the_teacher_and_not_the_episodes(tmp_path):
 
 
 def test_ensemble_features_refuse_bad_settings():
-    """EnsembleFeatures names the bad argument: no members, a zero width, an activation outside the safe list."""
+    """EnsembleFeatures names the bad argument: no members, a zero width, an activation outside the safe list,
+    time-feature settings that are not TimeToGoFeatures'."""
     import gymnasium as gym
 
     from wam_ofc_gym.policies.features import EnsembleFeatures
@@ -141,5 +142,7 @@ def test_ensemble_features_refuse_bad_settings():
         EnsembleFeatures(space, hidden=[[8]], value_hidden=[])
     with pytest.raises(ValueError, match="activation must be one of"):
         EnsembleFeatures(space, hidden=[[8]], value_hidden=[8], activation="os.system")
+    with pytest.raises(ValueError, match="time_features must be None or a dict"):
+        EnsembleFeatures(space, hidden=[[8]], value_hidden=[8], time_features={"phase_index": 5, "cmd": "x"})
     fx = EnsembleFeatures(space, hidden=[[8, 3], [5]], value_hidden=[4], activation="Tanh")
     assert fx.features_dim == 3 + 5 + 4 and fx(torch.zeros(2, 6)).shape == (2, 12)

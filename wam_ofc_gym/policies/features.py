@@ -21,7 +21,7 @@ import math
 
 import gymnasium as gym
 import torch
-from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
+from stable_baselines3.common.torch_layers import BaseFeaturesExtractor, create_mlp
 
 #: Default time constants tau_j of :class:`TimeToGoFeatures`, s (one to sixteen 20 ms decisions).
 DEFAULT_TAUS = (0.02, 0.04, 0.08, 0.16, 0.32)
@@ -74,15 +74,6 @@ def time_features_kwargs(env: gym.Env, taus=DEFAULT_TAUS) -> dict:
                                           "taus": [float(t) for t in taus]}}
 
 
-def _mlp(n_in: int, widths: list[int], activation: type) -> torch.nn.Sequential:
-    """Linear/activation pairs of SB3's ``MlpExtractor`` layout (so its ``policy_net`` state dict loads)."""
-    layers, last = [], n_in
-    for w in widths:
-        layers += [torch.nn.Linear(last, w), activation()]
-        last = w
-    return torch.nn.Sequential(*layers)
-
-
 class EnsembleFeatures(BaseFeaturesExtractor):
     """SB3 features extractor of an ensemble of K policy networks (``train.ensemble``): (B, n_obs) observations
     -> (B, sum of the members' last widths + the value network's last width), each member's last hidden layer
@@ -124,13 +115,18 @@ class EnsembleFeatures(BaseFeaturesExtractor):
         value_hidden = widths("value_hidden", value_hidden)
         if activation not in SAFE_ACTIVATIONS:
             raise ValueError(f"activation must be one of {', '.join(SAFE_ACTIVATIONS)}, got {activation!r}")
+        if time_features is not None and (not isinstance(time_features, dict)
+                                          or not set(time_features) <= {"phase_index", "duration", "taus"}):
+            raise ValueError("time_features must be None or a dict of TimeToGoFeatures' phase_index, duration, taus, "
+                             f"got {time_features!r}")
         base = TimeToGoFeatures(observation_space, **time_features) if time_features is not None else None
         n_in = base.features_dim if base is not None else int(observation_space.shape[0])
         super().__init__(observation_space, sum(ws[-1] for ws in hidden) + value_hidden[-1])
         act = getattr(torch.nn, activation)
         self.base = base
-        self.members = torch.nn.ModuleList(_mlp(n_in, ws, act) for ws in hidden)
-        self.value = _mlp(n_in, value_hidden, act)
+        # SB3's own layout of MlpExtractor's nets (Linear, activation, ...), so their state dicts load
+        self.members = torch.nn.ModuleList(torch.nn.Sequential(*create_mlp(n_in, -1, ws, act)) for ws in hidden)
+        self.value = torch.nn.Sequential(*create_mlp(n_in, -1, value_hidden, act))
 
     def forward(self, observations: torch.Tensor) -> torch.Tensor:
         """(B, n_obs) -> (B, features_dim): the members' last hidden layers, then the value network's."""
