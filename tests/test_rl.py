@@ -158,9 +158,10 @@ def test_ppo_smoke(tmp_path):
     assert m["total_cost"] == pytest.approx(info["total_cost"], rel=1e-6)
 
 
-@pytest.mark.parametrize("terms", ["position", "terminal"])
+@pytest.mark.parametrize("terms", ["position", "terminal", "ramp"])
 def test_potential_shaping_telescopes_to_a_constant(terms):
-    """Shaped return = raw return - Phi(s_0) exactly, for any actions: the optimum is unchanged (gamma = 1)."""
+    """Shaped return = raw return - Phi(s_0) exactly, for any actions: the optimum is unchanged (gamma = 1).
+    The ramp's Phi(s_0) is 0 (phase 0), so its shaped return is the raw return, while its steps' bonuses are not 0."""
     env = make_rl_env("WamReach4-v0", frame_skip=20, gravity_compensated=True, shaping=terms, target="random")
     returns = []
     for seed in (0, 1):  # two different action sequences from the same start and target
@@ -170,17 +171,27 @@ def test_potential_shaping_telescopes_to_a_constant(terms):
         expect = -50000.0 * float(np.sum((u.cost.ee_pos(u.data.qpos) - info["target_pos"]) ** 2))
         if terms == "terminal":
             expect -= 5000.0 * float(u.data.qvel @ u.data.qvel)
-        assert phi0 == pytest.approx(expect, rel=1e-12) and phi0 < -1000.0  # -w_p |r - r_tar|^2 (eq. 3)
+        if terms == "ramp":
+            assert phi0 == 0.0 and expect < -1000.0
+        else:
+            assert phi0 == pytest.approx(expect, rel=1e-12) and phi0 < -1000.0  # -w_p |r - r_tar|^2 (eq. 3)
         env.action_space.seed(seed)
         shaped = bonus = 0.0
+        bonuses = []
         done = False
         while not done:
             obs, r, done, _, info = env.step(env.action_space.sample())
             shaped += r
             bonus += info["reward_shaping"]
+            bonuses.append(info["reward_shaping"])
+            if terms == "ramp" and not done:  # Phi = -(k/K)^2 w_p |r - r_tar|^2 at the step reached
+                d2 = float(np.sum((u.cost.ee_pos(u.data.qpos) - info["target_pos"]) ** 2))
+                assert env.potential() == pytest.approx(-50000.0 * (u.step_index / u.horizon) ** 2 * d2, rel=1e-12)
+        assert min(abs(b) for b in bonuses[:-1]) > 0.0
         raw = -info["total_cost"]
         assert info["episode"]["r"] == pytest.approx(raw, rel=1e-6)  # Monitor sits inside: raw cost
-        assert shaped - raw == pytest.approx(-phi0, rel=1e-9) and bonus == pytest.approx(-phi0, rel=1e-9)
+        tol = 1e-12 * abs(raw)  # rounding of the sums (for the ramp, Phi(s_0) = 0)
+        assert shaped - raw == pytest.approx(-phi0, rel=1e-9, abs=tol) and bonus == pytest.approx(-phi0, rel=1e-9, abs=tol)
         returns.append((raw, shaped))
     assert returns[0][0] != returns[1][0]
     assert returns[0][0] - returns[1][0] == pytest.approx(returns[0][1] - returns[1][1], rel=1e-9)
@@ -422,6 +433,21 @@ def test_guided_rejects_a_gae_lambda_outside_0_1(tmp_path):
     with pytest.raises(ValueError, match=r"finetune_gae_lambda must be in \[0, 1\], got 1.5"):
         main(["--finetune-gae-lambda", "1.5", "--run-dir", str(tmp_path)])
     assert list(tmp_path.iterdir()) == []
+
+
+def test_ppo_rejects_a_gae_lambda_outside_0_1_and_passes_one_inside(tmp_path):
+    """train.ppo's --gae-lambda outside [0, 1] is a ValueError naming the argument and the range, before any run
+    directory is made; one inside reaches SB3's PPO and the run's args.json."""
+    from train.ppo import main
+
+    for bad in ("1.5", "-0.1"):
+        with pytest.raises(ValueError, match=r"gae_lambda must be in \[0, 1\], got " + bad):
+            main(["--gae-lambda", bad, "--run-dir", str(tmp_path)])
+    assert list(tmp_path.iterdir()) == []
+    model, run, _ = main(["--gae-lambda", "1.0", "--total-timesteps", "0", "--n-envs", "2", "--run-dir", str(tmp_path),
+                          "--no-progress-bar"])
+    assert model.gae_lambda == 1.0
+    assert json.loads((run / "args.json").read_text())["algo"]["gae_lambda"] == 1.0
 
 
 def test_sobol_target_set_fills_the_box_better_than_independent_draws():

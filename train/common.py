@@ -58,7 +58,7 @@ class TrainArgs:
     """the agent's torque box, +-N m (relative to g(q) when gravity-compensated): one number for every joint or
     one per joint (--torque-limit 10 25 10 25 1.5 1.5 0.1); unset: hyperparams.yml's"""
     shaping: str | None = None
-    """potential-based shaping for learning: "none", "position" or "terminal" (exact for gamma = 1)"""
+    """potential-based shaping for learning: "none", "position", "terminal" or "ramp" (exact for gamma = 1)"""
     n_envs: int | None = None
     """number of vectorised training envs"""
     trial_noise: bool | None = None

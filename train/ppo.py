@@ -21,6 +21,8 @@ class Args(TrainArgs):
     """decisions per env between updates (the rollout is n_steps x n_envs)"""
     batch_size: int | None = None
     """minibatch size"""
+    gae_lambda: float | None = None
+    """GAE lambda in [0, 1] (1: Monte-Carlo advantages, under which the potential shaping is exactly a baseline)"""
 
 
 def main(argv: list[str] | None = None, args: Args | None = None):
@@ -29,7 +31,9 @@ def main(argv: list[str] | None = None, args: Args | None = None):
 
     args = parse_args(Args, argv) if args is None else args
     # ALGO LOGIC: PPO's settings are in hyperparams.yml's "algo" entry and these overrides
-    override = {k: getattr(args, k) for k in ("n_steps", "batch_size") if getattr(args, k) is not None}
+    if args.gae_lambda is not None and not (0.0 <= args.gae_lambda <= 1.0):
+        raise ValueError(f"gae_lambda must be in [0, 1], got {args.gae_lambda!r}")
+    override = {k: getattr(args, k) for k in ("n_steps", "batch_size", "gae_lambda") if getattr(args, k) is not None}
     return train(args, "ppo", PPO, override)
 
 

@@ -154,12 +154,9 @@ class Sb3RLVecEnv(Sb3VecEnv):
 
     def _potential(self, i: int) -> float:
         """PotentialShaping.potential of arm i."""
-        u = self.venv.envs[i]
-        t = u.cost.terminal_terms(u.state())
-        value = t["position"] + t["orientation"]
-        if self._shaping == "terminal":
-            value += t["velocity"]
-        return -float(value)
+        from .wrappers import shaping_potential
+
+        return shaping_potential(self.venv.envs[i], self._shaping)
 
     def _started(self, arms) -> None:
         for i in arms:

@@ -17,6 +17,9 @@ change the units the agent works in:
   episode is the raw return minus Phi(s_0), which no action can change, so with an undiscounted learner
   (gamma = 1) the optimal policy is exactly the one of the paper's cost (Ng, Harada & Russell 1999). It
   turns the terminal-only accuracy cost into a dense signal. Like the scaling it sits outside ``Monitor``.
+  ``"ramp"`` weights the position potential by phase^:data:`RAMP_POWER` (k/K of the horizon), so Phi(s_0) = 0
+  and the shaped return *is* the raw return; the dense signal then grows towards the end of the reach, where
+  the paper's optimum moves, instead of paying for an early approach.
 * :class:`ScaleReward` multiplies the reward by a constant for learning only (the cost of doing nothing is
   ~2.7e4, of a good reach a few hundred). It sits *outside* SB3's ``Monitor``, so the episode returns that
   ``Monitor``/``EvalCallback`` report are the raw -(cost).
@@ -54,8 +57,12 @@ SPEC_VERSION = 2
 READABLE_VERSIONS = (1, 2)
 
 #: Allowed values of ``shaping``: no shaping, the position (and orientation) terms of eq. 3 as potential,
-#: or the whole terminal cost of eq. 3 (adds the terminal speed term).
-SHAPING = ("none", "position", "terminal")
+#: the whole terminal cost of eq. 3 (adds the terminal speed term), or the position terms weighted by
+#: phase^RAMP_POWER (:func:`shaping_potential`).
+SHAPING = ("none", "position", "terminal", "ramp")
+
+#: The exponent of the phase weight of ``shaping="ramp"``: Phi(s) = -(k/K)^RAMP_POWER (position terms of eq. 3).
+RAMP_POWER = 2
 
 #: File name of the directory-wide sidecar (one per run directory and its checkpoints).
 DIR_SIDECAR = "rl_spec.json"
@@ -142,6 +149,22 @@ class TorqueLimit(gym.ActionWrapper):
         return np.clip(np.asarray(action, dtype=np.float64), self._low, self._high)
 
 
+def shaping_potential(env, terms: str) -> float:
+    """The shaping potential Phi of a raw WAM reaching env's current state (<= 0, cost units).
+
+    ``terms``: ``"position"``: -(position [+ orientation] terms of eq. 3's terminal cost,
+    :meth:`~wam_ofc_gym.cost.ReachCost.terminal_terms`); ``"terminal"``: also minus its speed term; ``"ramp"``: the
+    ``"position"`` potential times (k/K)^:data:`RAMP_POWER`, k the env's step index (2 ms steps) of K.
+    """
+    t = env.cost.terminal_terms(env.state())
+    value = t["position"] + t["orientation"]
+    if terms == "terminal":
+        value += t["velocity"]
+    elif terms == "ramp":
+        value *= (env.step_index / env.horizon) ** RAMP_POWER
+    return -float(value)
+
+
 class PotentialShaping(gym.Wrapper):
     """Potential-based shaping for learning: reward += Phi(s') - Phi(s), in the env's cost units.
 
@@ -153,8 +176,8 @@ class PotentialShaping(gym.Wrapper):
 
     Args:
         env: a (wrapped) :class:`~wam_ofc_gym.envs.reach.WamReachEnv`.
-        terms: ``"position"`` (position, and orientation for the pose task) or ``"terminal"`` (also the
-            terminal speed term).
+        terms: ``"position"`` (position, and orientation for the pose task), ``"terminal"`` (also the
+            terminal speed term) or ``"ramp"`` (the position terms weighted by phase^:data:`RAMP_POWER`).
     """
 
     def __init__(self, env: gym.Env, terms: str = "position"):
@@ -166,12 +189,7 @@ class PotentialShaping(gym.Wrapper):
 
     def potential(self) -> float:
         """Phi of the env's current state (<= 0, cost units)."""
-        u = self.env.unwrapped
-        t = u.cost.terminal_terms(u.state())
-        value = t["position"] + t["orientation"]
-        if self.terms == "terminal":
-            value += t["velocity"]
-        return -float(value)
+        return shaping_potential(self.env.unwrapped, self.terms)
 
     def reset(self, **kwargs):
         obs, info = self.env.reset(**kwargs)
