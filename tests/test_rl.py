@@ -448,6 +448,25 @@ def test_ppo_rejects_a_gae_lambda_outside_0_1_and_passes_one_inside(tmp_path):
                           "--no-progress-bar"])
     assert model.gae_lambda == 1.0
     assert json.loads((run / "args.json").read_text())["algo"]["gae_lambda"] == 1.0
+    assert type(model.policy.features_extractor).__name__ == "FlattenExtractor"  # no --time-features
+
+
+def test_ppo_time_features_reach_the_policy_and_the_safe_loader(tmp_path):
+    """train.ppo --time-features gives the policy TimeToGoFeatures (the env's phase slot and horizon, 1.6 s), and
+    the saved agent loads with SB3Policy.load's safe loader and acts as the trained model does."""
+    from train.ppo import main
+    from wam_ofc_gym.policies.features import TimeToGoFeatures
+    from wam_ofc_gym.policies.sb3 import SB3Policy
+
+    model, run, _ = main(["--time-features", "--total-timesteps", "0", "--n-envs", "2", "--run-dir", str(tmp_path),
+                          "--no-progress-bar"])
+    fx = model.policy.features_extractor
+    assert isinstance(fx, TimeToGoFeatures) and fx.features_dim == model.observation_space.shape[0] + 5
+    loaded = SB3Policy.load(run / "agent.zip")
+    assert isinstance(loaded.model.policy.features_extractor, TimeToGoFeatures)
+    obs = np.random.default_rng(0).normal(size=(4, model.observation_space.shape[0]))
+    obs[:, fx.phase_index] = [0.0, 0.5, 0.9, 1.0]
+    np.testing.assert_array_equal(loaded.model.predict(obs, deterministic=True)[0], model.predict(obs, deterministic=True)[0])
 
 
 def test_sobol_target_set_fills_the_box_better_than_independent_draws():

@@ -23,6 +23,9 @@ class Args(TrainArgs):
     """minibatch size"""
     gae_lambda: float | None = None
     """GAE lambda in [0, 1] (1: Monte-Carlo advantages, under which the potential shaping is exactly a baseline)"""
+    time_features: bool = False
+    """give the policy and value networks the time-to-go features exp(-(1 - phase) T / tau) beside the observation
+    (:class:`~wam_ofc_gym.policies.features.TimeToGoFeatures`, as train/guided.py does)"""
 
 
 def main(argv: list[str] | None = None, args: Args | None = None):
@@ -34,6 +37,14 @@ def main(argv: list[str] | None = None, args: Args | None = None):
     if args.gae_lambda is not None and not (0.0 <= args.gae_lambda <= 1.0):
         raise ValueError(f"gae_lambda must be in [0, 1], got {args.gae_lambda!r}")
     override = {k: getattr(args, k) for k in ("n_steps", "batch_size", "gae_lambda") if getattr(args, k) is not None}
+    if args.time_features:
+        import gymnasium as gym
+
+        from train.common import load_hyperparams
+        from wam_ofc_gym.policies.features import time_features_kwargs
+
+        policy_kwargs = load_hyperparams(args.hyperparams, args.env_id, "ppo").get("algo", {}).get("policy_kwargs", {})
+        override["policy_kwargs"] = {**policy_kwargs, **time_features_kwargs(gym.make(args.env_id))}
     return train(args, "ppo", PPO, override)
 
 
