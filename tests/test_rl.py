@@ -445,20 +445,20 @@ def test_ppo_rejects_a_gae_lambda_outside_0_1_and_passes_one_inside(tmp_path):
             main(["--gae-lambda", bad, "--run-dir", str(tmp_path)])
     assert list(tmp_path.iterdir()) == []
     model, run, _ = main(["--gae-lambda", "1.0", "--total-timesteps", "0", "--n-envs", "2", "--run-dir", str(tmp_path),
-                          "--no-progress-bar"])
+                          "--no-progress-bar", "--no-time-features"])
     assert model.gae_lambda == 1.0
     assert json.loads((run / "args.json").read_text())["algo"]["gae_lambda"] == 1.0
-    assert type(model.policy.features_extractor).__name__ == "FlattenExtractor"  # no --time-features
+    assert type(model.policy.features_extractor).__name__ == "FlattenExtractor"  # --no-time-features
 
 
 def test_ppo_time_features_reach_the_policy_and_the_safe_loader(tmp_path):
-    """train.ppo --time-features gives the policy TimeToGoFeatures (the env's phase slot and horizon, 1.6 s), and
+    """train.ppo's default --time-features gives the policy TimeToGoFeatures (the env's phase slot and horizon, 1.6 s), and
     the saved agent loads with SB3Policy.load's safe loader and acts as the trained model does."""
     from train.ppo import main
     from wam_ofc_gym.policies.features import TimeToGoFeatures
     from wam_ofc_gym.policies.sb3 import SB3Policy
 
-    model, run, _ = main(["--time-features", "--total-timesteps", "0", "--n-envs", "2", "--run-dir", str(tmp_path),
+    model, run, _ = main(["--total-timesteps", "0", "--n-envs", "2", "--run-dir", str(tmp_path),
                           "--no-progress-bar"])
     fx = model.policy.features_extractor
     assert isinstance(fx, TimeToGoFeatures) and fx.features_dim == model.observation_space.shape[0] + 5

@@ -23,9 +23,11 @@ class Args(TrainArgs):
     """minibatch size"""
     gae_lambda: float | None = None
     """GAE lambda in [0, 1] (1: Monte-Carlo advantages, under which the potential shaping is exactly a baseline)"""
-    time_features: bool = False
+    time_features: bool = True
     """give the policy and value networks the time-to-go features exp(-(1 - phase) T / tau) beside the observation
-    (:class:`~wam_ofc_gym.policies.features.TimeToGoFeatures`, as train/guided.py does)"""
+    (:class:`~wam_ofc_gym.policies.features.TimeToGoFeatures`, as train/guided.py does; on WamReach4-v0 seeds 1-3
+    they lowered or kept the held-out cost of PPO from scratch, reference/rl/scratch_tf against rl/scratch;
+    --no-time-features: the observation alone, the recipe before)"""
 
 
 def main(argv: list[str] | None = None, args: Args | None = None):
