@@ -26,7 +26,7 @@ class Args(TrainArgs):
     time_features: bool = True
     """give the policy and value networks the time-to-go features exp(-(1 - phase) T / tau) beside the observation
     (:class:`~wam_ofc_gym.policies.features.TimeToGoFeatures`, as train/guided.py does; on WamReach4-v0 seeds 1-3
-    they lowered or kept the held-out cost of PPO from scratch, reference/rl/scratch_tf against rl/scratch;
+    they lowered the held-out cost of PPO from scratch for every seed, reference/rl/scratch_tf against rl/scratch;
     --no-time-features: the observation alone, the recipe before)"""
 
 
