@@ -139,6 +139,19 @@ def load_hyperparams(path: str | Path, env_id: str, algo: str) -> dict:
     return json.loads(json.dumps(table[env_id][algo]))  # a deep copy without YAML anchors' sharing
 
 
+def ppo_policy_kwargs(hyperparams: str | Path, env_id: str, time_features: bool, **extra) -> dict:
+    """hyperparams.yml's PPO ``policy_kwargs`` of ``env_id``, updated by ``extra``, and with ``time_features`` the
+    entries of :class:`~wam_ofc_gym.policies.features.TimeToGoFeatures` for that env (train/ppo.py, train/guided.py)."""
+    kwargs = {**load_hyperparams(hyperparams, env_id, "ppo").get("algo", {}).get("policy_kwargs", {}), **extra}
+    if time_features:
+        import gymnasium as gym
+
+        from wam_ofc_gym.policies.features import time_features_kwargs
+
+        kwargs.update(time_features_kwargs(gym.make(env_id)))
+    return kwargs
+
+
 def resolve(args: TrainArgs, hp: dict) -> dict:
     """The env settings: command-line values where given, else hyperparams.yml's ``env`` entry."""
     env = dict(hp.get("env", {}))

@@ -55,7 +55,7 @@ from pathlib import Path
 
 import numpy as np
 
-from train.common import TrainArgs, load_hyperparams, parse_args, train
+from train.common import TrainArgs, parse_args, ppo_policy_kwargs, train
 from train.teacher import REPLAN_RATIO, Teacher, action_label, teacher_where  # noqa: F401 (re-exported)
 
 
@@ -420,14 +420,8 @@ def main(argv: list[str] | None = None, args: Args | None = None):
         raise ValueError(f"hard_targets must be >= 0 and hard_candidates >= max(1, hard_targets), got "
                          f"{args.hard_targets!r} and {args.hard_candidates!r}")
     # ALGO LOGIC: PPO from hyperparams.yml, with the fine-tuning overrides
-    policy_kwargs = load_hyperparams(args.hyperparams, args.env_id, "ppo").get("algo", {}).get("policy_kwargs", {})
-    policy_kwargs = {**policy_kwargs, "activation_fn": getattr(torch.nn, ACTIVATIONS[args.activation])}
-    if args.time_features:
-        import gymnasium as gym
-
-        from wam_ofc_gym.policies.features import time_features_kwargs
-
-        policy_kwargs.update(time_features_kwargs(gym.make(args.env_id)))
+    policy_kwargs = ppo_policy_kwargs(args.hyperparams, args.env_id, args.time_features,
+                                      activation_fn=getattr(torch.nn, ACTIVATIONS[args.activation]))
     lr = args.finetune_lr
     if args.finetune_lr_final is not None:
         from stable_baselines3.common.utils import LinearSchedule

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from train.common import TrainArgs, parse_args, train
+from train.common import TrainArgs, parse_args, ppo_policy_kwargs, train
 
 
 @dataclass
@@ -40,13 +40,7 @@ def main(argv: list[str] | None = None, args: Args | None = None):
         raise ValueError(f"gae_lambda must be in [0, 1], got {args.gae_lambda!r}")
     override = {k: getattr(args, k) for k in ("n_steps", "batch_size", "gae_lambda") if getattr(args, k) is not None}
     if args.time_features:
-        import gymnasium as gym
-
-        from train.common import load_hyperparams
-        from wam_ofc_gym.policies.features import time_features_kwargs
-
-        policy_kwargs = load_hyperparams(args.hyperparams, args.env_id, "ppo").get("algo", {}).get("policy_kwargs", {})
-        override["policy_kwargs"] = {**policy_kwargs, **time_features_kwargs(gym.make(args.env_id))}
+        override["policy_kwargs"] = ppo_policy_kwargs(args.hyperparams, args.env_id, time_features=True)
     return train(args, "ppo", PPO, override)
 
 
