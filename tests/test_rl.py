@@ -451,6 +451,27 @@ def test_ppo_rejects_a_gae_lambda_outside_0_1_and_passes_one_inside(tmp_path):
     assert type(model.policy.features_extractor).__name__ == "FlattenExtractor"  # --no-time-features
 
 
+def test_ppo_learning_rate_flags_are_checked_and_give_a_linear_schedule(tmp_path):
+    """train.ppo's --learning-rate <= 0 and --lr-final < 0 are ValueErrors naming the argument, before any run
+    directory is made; --lr-final gives SB3 a schedule that starts at --learning-rate (or hyperparams.yml's) and falls
+    linearly to --lr-final at the end of --total-timesteps."""
+    from train.ppo import main
+
+    for flag, bad, name in (("--learning-rate", "0", "learning_rate must be > 0"),
+                            ("--lr-final", "-1e-4", "lr_final must be >= 0")):
+        with pytest.raises(ValueError, match=name + ", got"):
+            main([f"{flag}={bad}", "--run-dir", str(tmp_path)])
+    assert list(tmp_path.iterdir()) == []
+    model, _, _ = main(["--lr-final", "1e-5", "--total-timesteps", "0", "--n-envs", "2", "--run-dir", str(tmp_path),
+                        "--no-progress-bar", "--no-time-features"])
+    assert model.lr_schedule(1.0) == pytest.approx(3e-4)  # hyperparams.yml's, at the start (progress remaining 1)
+    assert model.lr_schedule(0.5) == pytest.approx(0.5 * (3e-4 + 1e-5))
+    assert model.lr_schedule(0.0) == pytest.approx(1e-5)
+    model, _, _ = main(["--learning-rate", "1e-3", "--total-timesteps", "0", "--n-envs", "2", "--run-dir",
+                        str(tmp_path / "constant"), "--no-progress-bar", "--no-time-features"])
+    assert model.lr_schedule(1.0) == model.lr_schedule(0.0) == pytest.approx(1e-3)
+
+
 def test_ppo_time_features_reach_the_policy_and_the_safe_loader(tmp_path):
     """train.ppo's default --time-features gives the policy TimeToGoFeatures (the env's phase slot and horizon, 1.6 s), and
     the saved agent loads with SB3Policy.load's safe loader and acts as the trained model does."""

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from train.common import TrainArgs, parse_args, ppo_policy_kwargs, train
+from train.common import TrainArgs, load_hyperparams, parse_args, ppo_policy_kwargs, train
 
 
 @dataclass
@@ -23,6 +23,13 @@ class Args(TrainArgs):
     """minibatch size"""
     gae_lambda: float | None = None
     """GAE lambda in [0, 1] (1: Monte-Carlo advantages, under which the potential shaping is exactly a baseline)"""
+    learning_rate: float | None = None
+    """Adam's learning rate at the start (unset: hyperparams.yml's); must be > 0"""
+    lr_final: float | None = None
+    """the learning rate falls linearly to this over --total-timesteps (SB3's LinearSchedule; >= 0); unset: constant"""
+    log_std_init: float | None = None
+    """log std of the Gaussian policy at the start, agent units ([-1, 1] = the torque box), in [-10, 2] (unset:
+    hyperparams.yml's)"""
     time_features: bool = True
     """give the policy and value networks the time-to-go features exp(-(1 - phase) T / tau) beside the observation
     (:class:`~wam_ofc_gym.policies.features.TimeToGoFeatures`, as train/guided.py does; on WamReach4-v0 seeds 1-3
@@ -38,9 +45,23 @@ def main(argv: list[str] | None = None, args: Args | None = None):
     # ALGO LOGIC: PPO's settings are in hyperparams.yml's "algo" entry and these overrides
     if args.gae_lambda is not None and not (0.0 <= args.gae_lambda <= 1.0):
         raise ValueError(f"gae_lambda must be in [0, 1], got {args.gae_lambda!r}")
-    override = {k: getattr(args, k) for k in ("n_steps", "batch_size", "gae_lambda") if getattr(args, k) is not None}
-    if args.time_features:
-        override["policy_kwargs"] = ppo_policy_kwargs(args.hyperparams, args.env_id, time_features=True)
+    if args.learning_rate is not None and not args.learning_rate > 0:
+        raise ValueError(f"learning_rate must be > 0, got {args.learning_rate!r}")
+    if args.lr_final is not None and not args.lr_final >= 0:
+        raise ValueError(f"lr_final must be >= 0, got {args.lr_final!r}")
+    if args.log_std_init is not None and not (-10.0 <= args.log_std_init <= 2.0):
+        raise ValueError(f"log_std_init must be in [-10, 2], got {args.log_std_init!r}")
+    override = {k: getattr(args, k) for k in ("n_steps", "batch_size", "gae_lambda", "learning_rate")
+                if getattr(args, k) is not None}
+    if args.lr_final is not None:
+        from stable_baselines3.common.utils import LinearSchedule
+
+        lr0 = args.learning_rate if args.learning_rate is not None else load_hyperparams(
+            args.hyperparams, args.env_id, "ppo").get("algo", {}).get("learning_rate", 3e-4)
+        override["learning_rate"] = LinearSchedule(lr0, args.lr_final, 1.0)  # over the whole total_timesteps
+    if args.time_features or args.log_std_init is not None:
+        extra = {} if args.log_std_init is None else {"log_std_init": args.log_std_init}
+        override["policy_kwargs"] = ppo_policy_kwargs(args.hyperparams, args.env_id, args.time_features, **extra)
     return train(args, "ppo", PPO, override)
 
 
