@@ -452,18 +452,20 @@ def test_ppo_rejects_a_gae_lambda_outside_0_1_and_passes_one_inside(tmp_path):
 
 
 def test_ppo_learning_rate_flags_are_checked_and_give_a_linear_schedule(tmp_path):
-    """train.ppo's --learning-rate <= 0 and --lr-final < 0 are ValueErrors naming the argument, before any run
-    directory is made; --lr-final gives SB3 a schedule that starts at --learning-rate (or hyperparams.yml's) and falls
+    """train.ppo's --learning-rate <= 0, --lr-final < 0 and --log-std-init outside [-10, 2] are ValueErrors naming the
+    argument, before any run directory is made; --log-std-init reaches the policy; --lr-final gives SB3 a schedule that starts at --learning-rate (or hyperparams.yml's) and falls
     linearly to --lr-final at the end of --total-timesteps."""
     from train.ppo import main
 
     for flag, bad, name in (("--learning-rate", "0", "learning_rate must be > 0"),
-                            ("--lr-final", "-1e-4", "lr_final must be >= 0")):
+                            ("--lr-final", "-1e-4", "lr_final must be >= 0"),
+                            ("--log-std-init", "3", r"log_std_init must be in \[-10, 2\]")):
         with pytest.raises(ValueError, match=name + ", got"):
             main([f"{flag}={bad}", "--run-dir", str(tmp_path)])
     assert list(tmp_path.iterdir()) == []
-    model, _, _ = main(["--lr-final", "1e-5", "--total-timesteps", "0", "--n-envs", "2", "--run-dir", str(tmp_path),
-                        "--no-progress-bar", "--no-time-features"])
+    model, _, _ = main(["--lr-final", "1e-5", "--log-std-init", "-2.5", "--total-timesteps", "0", "--n-envs", "2",
+                        "--run-dir", str(tmp_path), "--no-progress-bar", "--no-time-features"])
+    assert model.policy.log_std.detach().numpy().tolist() == [-2.5] * 4  # one per joint of WamReach4-v0
     assert model.lr_schedule(1.0) == pytest.approx(3e-4)  # hyperparams.yml's, at the start (progress remaining 1)
     assert model.lr_schedule(0.5) == pytest.approx(0.5 * (3e-4 + 1e-5))
     assert model.lr_schedule(0.0) == pytest.approx(1e-5)
