@@ -1,4 +1,4 @@
-"""train/anchor.py: PPO with a KL penalty toward a frozen reference policy."""
+"""train/anchor.py: PPO with a KL penalty toward a frozen reference policy and a bounds penalty on its mean."""
 
 import zipfile
 
@@ -65,3 +65,39 @@ def test_bad_coefficients_are_refused():
         _model(float("nan"))
     with pytest.raises(ValueError, match="ent_coef must be 0"):
         _model(1.0, ent_coef=0.01)
+    with pytest.raises(ValueError, match="bound_coef must be"):
+        _model(0.0, bound_coef=-1.0)
+    with pytest.raises(ValueError, match="bound_coef > 0 takes"):
+        _model(0.0, bound_coef=1.0, ent_coef=0.01)
+
+
+def test_bounds_penalty_is_the_squared_distance_from_the_box():
+    from train.anchor import bounds_penalty
+
+    mean = torch.tensor([[0.3, -0.99, 1.0], [1.5, -1.2, 0.0], [3.0, 0.0, -4.0]])
+    got = bounds_penalty(mean, np.array([-1.0, -1.0, -2.0]), np.array([1.0, 1.0, 2.0]))
+    assert torch.allclose(got, torch.tensor([0.0, 0.25 + 0.04, 4.0 + 4.0]))
+
+
+def test_the_bounds_penalty_pulls_a_saturated_mean_back_into_the_box():
+    """With every mean far past the box edge, all samples reach the env as the edge action, so the return cannot move
+    the mean; with bound_coef > 0 the mean falls toward the box, with 0 it stays where it was (within 0.05)."""
+    obs = np.random.default_rng(0).uniform(-1, 1, size=(256, 3))
+    moved = {}
+    for c in (0.0, 10.0):
+        torch.manual_seed(0)
+        model = _model(0.0, bound_coef=c)
+        with torch.no_grad():
+            model.policy.action_net.bias.fill_(6.0)  # Pendulum's box is [-2, 2]: every sample is clipped to +2
+            model.policy.log_std.fill_(-2.0)
+        t = torch.as_tensor(obs, dtype=torch.float32)
+        before = model.policy.get_distribution(t).distribution.mean.detach()
+        model.learn(512)
+        after = model.policy.get_distribution(t).distribution.mean.detach()
+        moved[c] = float((after - before).mean())
+        assert model.ent_coef == 0.0
+        if c:
+            logged = model.logger.name_to_value
+            assert logged["train/bounds_penalty"] > 0
+            assert logged["train/entropy_loss"] == pytest.approx(c * logged["train/bounds_penalty"], rel=1e-5)
+    assert abs(moved[0.0]) < 0.05 and moved[10.0] < -0.5, moved

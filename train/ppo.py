@@ -8,6 +8,7 @@ targets with the raw cost); hyperparameters from the ``ppo`` entry of ``train/hy
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 from train.common import TrainArgs, load_hyperparams, parse_args, ppo_policy_kwargs, train
@@ -30,6 +31,10 @@ class Args(TrainArgs):
     log_std_init: float | None = None
     """log std of the Gaussian policy at the start, agent units ([-1, 1] = the torque box), in [-10, 2] (unset:
     hyperparams.yml's)"""
+    bound_coef: float = 0.0
+    """weight c >= 0 of the penalty c * sum_j max(|mu_j| - 1, 0)^2 on the policy's mean outside the action box
+    (agent units; :func:`train.anchor.bounds_penalty`): SB3 clips the sampled actions to the box, so a mean past the
+    edge gets no gradient from the cost and stays saturated; 0: plain PPO"""
     time_features: bool = True
     """give the policy and value networks the time-to-go features exp(-(1 - phase) T / tau) beside the observation
     (:class:`~wam_ofc_gym.policies.features.TimeToGoFeatures`, as train/guided.py does; on WamReach4-v0 seeds 1-3
@@ -51,6 +56,8 @@ def main(argv: list[str] | None = None, args: Args | None = None):
         raise ValueError(f"lr_final must be >= 0, got {args.lr_final!r}")
     if args.log_std_init is not None and not (-10.0 <= args.log_std_init <= 2.0):
         raise ValueError(f"log_std_init must be in [-10, 2], got {args.log_std_init!r}")
+    if not (math.isfinite(args.bound_coef) and args.bound_coef >= 0):
+        raise ValueError(f"bound_coef must be a finite number >= 0, got {args.bound_coef!r}")
     override = {k: getattr(args, k) for k in ("n_steps", "batch_size", "gae_lambda", "learning_rate")
                 if getattr(args, k) is not None}
     if args.lr_final is not None:
@@ -62,6 +69,10 @@ def main(argv: list[str] | None = None, args: Args | None = None):
     if args.time_features or args.log_std_init is not None:
         extra = {} if args.log_std_init is None else {"log_std_init": args.log_std_init}
         override["policy_kwargs"] = ppo_policy_kwargs(args.hyperparams, args.env_id, args.time_features, **extra)
+    if args.bound_coef > 0:
+        from train.anchor import AnchoredPPO
+
+        return train(args, "ppo", AnchoredPPO, {**override, "bound_coef": args.bound_coef})
     return train(args, "ppo", PPO, override)
 
 
