@@ -1,6 +1,6 @@
 """Train SB3's PPO on a WAM reaching env, on exactly the env's reward -(the paper's cost).
 
-    python -m train.ppo --env-id WamReach4-v0 --seed 1 --max-minutes 65
+    python -m train.ppo --env-id WamReach4-v0 --seed 1 --exp-name ppo
 
 Same set-up as ``train/sac.py`` (goal-conditioned training over random targets, evaluation on the paper's
 targets with the raw cost); hyperparameters from the ``ppo`` entry of ``train/hyperparams.yml``.
@@ -31,10 +31,11 @@ class Args(TrainArgs):
     log_std_init: float | None = None
     """log std of the Gaussian policy at the start, agent units ([-1, 1] = the torque box), in [-10, 2] (unset:
     hyperparams.yml's)"""
-    bound_coef: float = 0.0
+    bound_coef: float = 1.0
     """weight c >= 0 of the penalty c * sum_j max(|mu_j| - 1, 0)^2 on the policy's mean outside the action box
     (agent units; :func:`train.anchor.bounds_penalty`): SB3 clips the sampled actions to the box, so a mean past the
-    edge gets no gradient from the cost and stays saturated; 0: plain PPO"""
+    edge gets no gradient from the cost and stays saturated (the shoulder's, for the first 140-180 ms of the reach,
+    in PPO from scratch without it); 0: plain PPO, the recipe before"""
     time_features: bool = True
     """give the policy and value networks the time-to-go features exp(-(1 - phase) T / tau) beside the observation
     (:class:`~wam_ofc_gym.policies.features.TimeToGoFeatures`, as train/guided.py does; on WamReach4-v0 seeds 1-3
