@@ -452,13 +452,15 @@ def test_ppo_rejects_a_gae_lambda_outside_0_1_and_passes_one_inside(tmp_path):
 
 
 def test_ppo_learning_rate_flags_are_checked_and_give_a_linear_schedule(tmp_path):
-    """train.ppo's --learning-rate <= 0, --lr-final < 0 and --log-std-init outside [-10, 2] are ValueErrors naming the
+    """train.ppo's --learning-rate <= 0 or not finite, --lr-final < 0 or not finite, and --log-std-init outside [-10, 2] are ValueErrors naming the
     argument, before any run directory is made; --log-std-init reaches the policy; --lr-final gives SB3 a schedule that starts at --learning-rate (or hyperparams.yml's) and falls
     linearly to --lr-final at the end of --total-timesteps."""
     from train.ppo import main
 
-    for flag, bad, name in (("--learning-rate", "0", "learning_rate must be > 0"),
-                            ("--lr-final", "-1e-4", "lr_final must be >= 0"),
+    for flag, bad, name in (("--learning-rate", "0", "learning_rate must be a finite number > 0"),
+                            ("--learning-rate", "inf", "learning_rate must be a finite number > 0"),
+                            ("--lr-final", "-1e-4", "lr_final must be a finite number >= 0"),
+                            ("--lr-final", "nan", "lr_final must be a finite number >= 0"),
                             ("--log-std-init", "3", r"log_std_init must be in \[-10, 2\]")):
         with pytest.raises(ValueError, match=name + ", got"):
             main([f"{flag}={bad}", "--run-dir", str(tmp_path)])

@@ -51,10 +51,10 @@ def main(argv: list[str] | None = None, args: Args | None = None):
     # ALGO LOGIC: PPO's settings are in hyperparams.yml's "algo" entry and these overrides
     if args.gae_lambda is not None and not (0.0 <= args.gae_lambda <= 1.0):
         raise ValueError(f"gae_lambda must be in [0, 1], got {args.gae_lambda!r}")
-    if args.learning_rate is not None and not args.learning_rate > 0:
-        raise ValueError(f"learning_rate must be > 0, got {args.learning_rate!r}")
-    if args.lr_final is not None and not args.lr_final >= 0:
-        raise ValueError(f"lr_final must be >= 0, got {args.lr_final!r}")
+    if args.learning_rate is not None and not (math.isfinite(args.learning_rate) and args.learning_rate > 0):
+        raise ValueError(f"learning_rate must be a finite number > 0, got {args.learning_rate!r}")
+    if args.lr_final is not None and not (math.isfinite(args.lr_final) and args.lr_final >= 0):
+        raise ValueError(f"lr_final must be a finite number >= 0, got {args.lr_final!r}")
     if args.log_std_init is not None and not (-10.0 <= args.log_std_init <= 2.0):
         raise ValueError(f"log_std_init must be in [-10, 2], got {args.log_std_init!r}")
     if not (math.isfinite(args.bound_coef) and args.bound_coef >= 0):
