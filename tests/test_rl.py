@@ -454,7 +454,7 @@ def test_ppo_rejects_a_gae_lambda_outside_0_1_and_passes_one_inside(tmp_path):
 def test_ppo_learning_rate_flags_are_checked_and_give_a_linear_schedule(tmp_path):
     """train.ppo's --learning-rate <= 0 or not finite, --lr-final < 0 or not finite, and --log-std-init outside [-10, 2] are ValueErrors naming the
     argument, before any run directory is made; --log-std-init reaches the policy; --lr-final gives SB3 a schedule that starts at --learning-rate (or hyperparams.yml's) and falls
-    linearly to --lr-final at the end of --total-timesteps."""
+    linearly to --lr-final (default 0) at the end of --total-timesteps."""
     from train.ppo import main
 
     for flag, bad, name in (("--learning-rate", "0", "learning_rate must be a finite number > 0"),
@@ -472,7 +472,10 @@ def test_ppo_learning_rate_flags_are_checked_and_give_a_linear_schedule(tmp_path
     assert model.lr_schedule(0.5) == pytest.approx(0.5 * (3e-4 + 1e-5))
     assert model.lr_schedule(0.0) == pytest.approx(1e-5)
     model, _, _ = main(["--learning-rate", "1e-3", "--total-timesteps", "0", "--n-envs", "2", "--run-dir",
-                        str(tmp_path / "constant"), "--no-progress-bar", "--no-time-features"])
+                        str(tmp_path / "default"), "--no-progress-bar", "--no-time-features"])
+    assert model.lr_schedule(1.0) == pytest.approx(1e-3) and model.lr_schedule(0.0) == 0.0  # annealed to 0 by default
+    model, _, _ = main(["--learning-rate", "1e-3", "--lr-final", "1e-3", "--total-timesteps", "0", "--n-envs", "2",
+                        "--run-dir", str(tmp_path / "constant"), "--no-progress-bar", "--no-time-features"])
     assert model.lr_schedule(1.0) == model.lr_schedule(0.0) == pytest.approx(1e-3)
 
 

@@ -26,8 +26,12 @@ class Args(TrainArgs):
     """GAE lambda in [0, 1] (1: Monte-Carlo advantages, under which the potential shaping is exactly a baseline)"""
     learning_rate: float | None = None
     """Adam's learning rate at the start (unset: hyperparams.yml's); must be > 0"""
-    lr_final: float | None = None
-    """the learning rate falls linearly to this over --total-timesteps (SB3's LinearSchedule; >= 0); unset: constant"""
+    lr_final: float | None = 0.0
+    """the learning rate falls linearly to this over --total-timesteps (SB3's LinearSchedule; >= 0). Default 0: on
+    WamReach4-v0 with the bounds penalty, the annealed runs' held-out mean over seeds 1-3 (reference/rl/scratch_bcan)
+    is below the constant rate's (rl/scratch_bc, rl/scratch_tf) and their last agent is the selected one for two
+    seeds of three; the start rate (--lr-final 3e-4, hyperparams.yml's) or None from Python: constant, the recipe
+    before"""
     log_std_init: float | None = None
     """log std of the Gaussian policy at the start, agent units ([-1, 1] = the torque box), in [-10, 2] (unset:
     hyperparams.yml's)"""
