@@ -29,8 +29,8 @@ class Args(TrainArgs):
     lr_final: float | None = 0.0
     """the learning rate falls linearly to this over --total-timesteps (SB3's LinearSchedule; >= 0). Default 0: on
     WamReach4-v0 with the bounds penalty, the annealed runs' held-out mean over seeds 1-3 (reference/rl/scratch_bcan)
-    is below the constant rate's (rl/scratch_bc, rl/scratch_tf) and their last agent is the selected one for two
-    seeds of three; the start rate (--lr-final 3e-4, hyperparams.yml's) or None from Python: constant, the recipe
+    is about that of the constant rate (rl/scratch_bc), both below rl/scratch_tf's; the shipped ppo_wam4_sN are
+    these runs'; the start rate (--lr-final 3e-4, hyperparams.yml's) or None from Python: constant, the recipe
     before"""
     log_std_init: float | None = None
     """log std of the Gaussian policy at the start, agent units ([-1, 1] = the torque box), in [-10, 2] (unset:
