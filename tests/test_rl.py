@@ -461,7 +461,8 @@ def test_ppo_learning_rate_flags_are_checked_and_give_a_linear_schedule(tmp_path
                             ("--learning-rate", "inf", "learning_rate must be a finite number > 0"),
                             ("--lr-final", "-1e-4", "lr_final must be a finite number >= 0"),
                             ("--lr-final", "nan", "lr_final must be a finite number >= 0"),
-                            ("--log-std-init", "3", r"log_std_init must be in \[-10, 2\]")):
+                            ("--log-std-init", "3", r"log_std_init must be in \[-10, 2\]"),
+                            ("--bound-coef", "-1", "bound_coef must be a finite number >= 0")):
         with pytest.raises(ValueError, match=name + ", got"):
             main([f"{flag}={bad}", "--run-dir", str(tmp_path)])
     assert list(tmp_path.iterdir()) == []

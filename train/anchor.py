@@ -37,6 +37,13 @@ import numpy as np
 from stable_baselines3 import PPO
 
 
+def check_weight(name: str, value: float) -> float:
+    """``value`` as a float if it is a finite number >= 0 (a penalty weight), else a ValueError naming ``name``."""
+    if not (np.isfinite(value) and value >= 0):
+        raise ValueError(f"{name} must be a finite number >= 0, got {value!r}")
+    return float(value)
+
+
 def bounds_penalty(mean, low, high):
     """Σ_j max(μ_j − high_j, 0)² + max(low_j − μ_j, 0)²: the squared distance of each mean from the action box.
 
@@ -70,9 +77,7 @@ class AnchoredPPO(PPO):
     def __init__(self, *args, kl_coef: float = 0.0, bound_coef: float = 0.0, **kwargs):
         super().__init__(*args, **kwargs)
         for name, value in (("kl_coef", kl_coef), ("bound_coef", bound_coef)):
-            if not (np.isfinite(value) and value >= 0):
-                raise ValueError(f"{name} must be a finite number >= 0, got {value!r}")
-            if value > 0 and float(self.ent_coef) != 0.0:
+            if check_weight(name, value) > 0 and float(self.ent_coef) != 0.0:
                 raise ValueError(f"{name} > 0 takes PPO's entropy slot: ent_coef must be 0, got {self.ent_coef!r}")
         self.kl_coef, self.bound_coef = float(kl_coef), float(bound_coef)
         self.reference = None

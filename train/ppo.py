@@ -51,6 +51,8 @@ def main(argv: list[str] | None = None, args: Args | None = None):
     """Parse ``argv`` (or take ``args``) and train; returns (model, run directory, summary)."""
     from stable_baselines3 import PPO
 
+    from train.anchor import AnchoredPPO, check_weight
+
     args = parse_args(Args, argv) if args is None else args
     # ALGO LOGIC: PPO's settings are in hyperparams.yml's "algo" entry and these overrides
     if args.gae_lambda is not None and not (0.0 <= args.gae_lambda <= 1.0):
@@ -61,8 +63,7 @@ def main(argv: list[str] | None = None, args: Args | None = None):
         raise ValueError(f"lr_final must be a finite number >= 0, got {args.lr_final!r}")
     if args.log_std_init is not None and not (-10.0 <= args.log_std_init <= 2.0):
         raise ValueError(f"log_std_init must be in [-10, 2], got {args.log_std_init!r}")
-    if not (math.isfinite(args.bound_coef) and args.bound_coef >= 0):
-        raise ValueError(f"bound_coef must be a finite number >= 0, got {args.bound_coef!r}")
+    check_weight("bound_coef", args.bound_coef)  # before the run directory is made (AnchoredPPO checks it again)
     override = {k: getattr(args, k) for k in ("n_steps", "batch_size", "gae_lambda", "learning_rate")
                 if getattr(args, k) is not None}
     if args.lr_final is not None:
@@ -75,8 +76,6 @@ def main(argv: list[str] | None = None, args: Args | None = None):
         extra = {} if args.log_std_init is None else {"log_std_init": args.log_std_init}
         override["policy_kwargs"] = ppo_policy_kwargs(args.hyperparams, args.env_id, args.time_features, **extra)
     if args.bound_coef > 0:
-        from train.anchor import AnchoredPPO
-
         return train(args, "ppo", AnchoredPPO, {**override, "bound_coef": args.bound_coef})
     return train(args, "ppo", PPO, override)
 
