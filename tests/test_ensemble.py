@@ -146,3 +146,39 @@ def test_ensemble_features_refuse_bad_settings():
         EnsembleFeatures(space, hidden=[[8]], value_hidden=[8], time_features={"phase_index": 5, "cmd": "x"})
     fx = EnsembleFeatures(space, hidden=[[8, 3], [5]], value_hidden=[4], activation="Tanh")
     assert fx.features_dim == 3 + 5 + 4 and fx(torch.zeros(2, 6)).shape == (2, 12)
+
+
+def _weights(path):
+    import zipfile
+
+    with zipfile.ZipFile(path) as z, z.open("policy.pth") as f:
+        return torch.load(f, weights_only=True)
+
+
+def test_ppo_fine_tunes_an_ensemble_as_one_network_with_actor_and_critic_apart(tmp_path):
+    """train.guided --init-from an ensemble's zip: the run starts from the ensemble (copied in as agent_bc.zip,
+    so train.select scores it), refits its critic, and PPO moves the members' layers while the action layer's
+    weights on the value features and the value layer's on the members' stay exactly 0 (keep_blocks); the result
+    is still an ensemble network the safe loader takes. keep_blocks refuses a plain policy."""
+    from train.ensemble import keep_blocks, main as ensemble
+    from train.guided import Args, main
+
+    a = _agent(tmp_path, 1, [32, 32], "a")
+    b = _agent(tmp_path, 2, [16, 24], "b")
+    ens = ensemble([str(a), str(b), "--out", str(tmp_path / "ens")])
+    _, run, summary = main(args=Args(total_timesteps=64, n_envs=2, run_dir=str(tmp_path), progress_bar=False,
+                                     eval_freq=10**9, checkpoint_freq=0, exp_name="ft", init_from=str(ens),
+                                     critic_episodes=1, finetune_lr_final=None))
+    assert summary["pretrain"]["init_from"] == str(ens) and summary["pretrain"]["critic_mse"] >= 0
+    w0, w_bc, w1 = _weights(ens), _weights(run / "agent_bc.zip"), _weights(run / "agent.zip")
+    assert all(torch.equal(w0[k], w_bc[k]) for k in w0)
+    n_value = w0["features_extractor.value.2.weight"].shape[0]
+    assert torch.count_nonzero(w1["action_net.weight"][:, -n_value:]) == 0
+    assert torch.count_nonzero(w1["value_net.weight"][:, :-n_value]) == 0
+    for k in ("features_extractor.members.0.0.weight", "features_extractor.members.1.0.weight", "action_net.weight",
+              "features_extractor.value.0.weight"):
+        assert not torch.equal(w0[k], w1[k]), k  # PPO (and the critic fit) moved each block
+    tuned = SB3Policy.load(run / "agent.zip")
+    assert type(tuned.model.policy.features_extractor).__name__ == "EnsembleFeatures"
+    with pytest.raises(ValueError, match="keep_blocks takes an ensemble"):
+        keep_blocks(SB3Policy.load(a).model.policy)

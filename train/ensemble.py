@@ -129,6 +129,33 @@ def combine(models: list):
     return base
 
 
+def keep_blocks(policy) -> int:
+    """Keep an ensemble policy's actor and critic apart while PPO trains it (``train.guided --init-from`` an
+    ensemble): gradient hooks zero the gradients of ``action_net``'s weights on the value network's features and of
+    ``value_net``'s on the members' features, so those entries stay exactly 0 under Adam (no update from a zero
+    gradient) and the value loss never reaches the members' layers, as with separate networks. Returns the number
+    of value features (the last columns of the extractor's output).
+
+    Raises:
+        ValueError: ``policy``'s features extractor is not an
+            :class:`~wam_ofc_gym.policies.features.EnsembleFeatures`.
+    """
+    import torch
+
+    from wam_ofc_gym.policies.features import EnsembleFeatures
+
+    fx = policy.features_extractor
+    if not isinstance(fx, EnsembleFeatures):
+        raise ValueError(f"keep_blocks takes an ensemble policy (EnsembleFeatures), got {type(fx).__name__}")
+    n_value = _linears(fx.value)[-1].out_features
+    n = policy.action_net.weight.shape[1]
+    pi_mask = torch.ones(1, n)
+    pi_mask[:, n - n_value:] = 0.0
+    policy.action_net.weight.register_hook(lambda g: g * pi_mask)
+    policy.value_net.weight.register_hook(lambda g: g * (1.0 - pi_mask))
+    return n_value
+
+
 def _record(file: Path) -> dict:
     """How a member was trained: from a shipped agent's ``<name>.train.json`` beside it, else from its run's
     ``args.json`` / ``summary.json`` / ``selection.json`` (fields ``None`` when absent). Times in s."""

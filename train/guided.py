@@ -156,7 +156,8 @@ class Args(TrainArgs):
     """start the fine-tuning from another run's finished imitation (its run directory or ``agent_init.zip``:
     the imitating policy, log std and fitted critic), skipping the teacher, DAgger and the critic fit; with the
     same seed and env settings PPO then gives that run's own fine-tuning bit for bit, so fine-tuning settings
-    can be compared from one imitation"""
+    can be compared from one imitation; or from any PPO agent ``.zip`` of the same env settings, e.g. an
+    ensemble of ``train.ensemble`` (its own network; its critic fitted anew)"""
 
 
 #: Per-env values of the options left unset (``None``). 4-DoF: the recipe's PPO fine-tuning, no augmentation (2
@@ -230,7 +231,7 @@ def make_pretrain(args: Args):
     """The ``pretrain`` hook of :func:`train.common.train`: teacher, DAgger, critic fit; returns its stats."""
 
     if args.init_from is not None:
-        return _pretrain_from(Path(args.init_from), args.finetune_log_std)
+        return _pretrain_from(Path(args.init_from), args.finetune_log_std, args)
     where = teacher_where(args.workers, args.scheduler)  # checked before any training
 
     def pretrain(model, spec, run: Path) -> dict:
@@ -329,6 +330,9 @@ def _fit_critic(policy, spec, student, targets: np.ndarray, rng: np.random.Gener
     Oc = torch.as_tensor(np.array(obs_c), dtype=torch.float32)
     Rc = torch.as_tensor(np.array(ret_c), dtype=torch.float32)
     vparams = list(policy.mlp_extractor.value_net.parameters()) + list(policy.value_net.parameters())
+    value_hidden = getattr(policy.features_extractor, "value", None)  # an ensemble's (train.ensemble)
+    if value_hidden is not None:
+        vparams = list(value_hidden.parameters()) + vparams
 
     def v_loss(idx):
         return ((policy.predict_values(Oc[idx]).squeeze(-1) - Rc[idx]) ** 2).mean()
@@ -364,20 +368,44 @@ def _add_hard_targets(teacher: Teacher, student, n: int, n_candidates: int, rng:
             "hard_plan_time_s": round(time.time() - t0, 1)}
 
 
-def _pretrain_from(source: Path, log_std: float):
+def init_policy_kwargs(source: Path, default: dict | None) -> dict | None:
+    """The policy kwargs of ``--init-from``'s agent when it is an ensemble (``train.ensemble``: an
+    :class:`~wam_ofc_gym.policies.features.EnsembleFeatures` extractor, ``net_arch`` empty), read without
+    unpickling; else ``default`` (the source must then have this run's network: ``set_parameters`` checks).
+    ``source``: a run directory (its ``agent_init.zip``) or an agent ``.zip``; a missing one gives ``default``
+    (:func:`_pretrain_from` names the argument)."""
+    from stable_baselines3 import PPO
+
+    from wam_ofc_gym.policies import sb3_zip
+
+    path = source / "agent_init.zip" if source.is_dir() else source
+    if not path.is_file():
+        return default
+    kwargs = sb3_zip.custom_objects(sb3_zip.read_data(path), PPO, path).get("policy_kwargs") or {}
+    fx = kwargs.get("features_extractor_class")
+    return kwargs if fx is not None and fx.__name__ == "EnsembleFeatures" else default
+
+
+def _pretrain_from(source: Path, log_std: float, args: Args):
     """The ``pretrain`` hook of ``--init-from``: load ``agent_init.zip`` of a finished imitation (a run directory
     or the file) into the model, after checking that its env settings are this run's, and set the policy's log
     std to ``log_std`` (``--finetune-log-std``; the source's own when it is the same); its imitation record and
-    ``agent_bc.zip`` are copied into the new run (so ``train.select`` and ``train.ship`` see the imitation)."""
+    ``agent_bc.zip`` are copied into the new run (so ``train.select`` and ``train.ship`` see the imitation).
+
+    Any other agent ``.zip`` (a shipped agent, a ``train.ensemble`` output) is itself the starting point and is
+    copied in as ``agent_bc.zip``. An ensemble keeps its actor and critic apart (:func:`train.ensemble.keep_blocks`)
+    and gets its critic fitted to its own returns (its value network is its first member's), in
+    ``args.critic_episodes`` episodes to ``args.n_targets`` targets of the training box drawn with the seed."""
     import shutil
 
     from wam_ofc_gym.wrappers import RLEnvSpec
 
     path = source / "agent_init.zip" if source.is_dir() else source
     if not path.is_file():
-        raise ValueError(f"init_from must be a guided run directory holding agent_init.zip, or that file; "
+        raise ValueError(f"init_from must be a guided run directory holding agent_init.zip, or an agent .zip; "
                          f"{str(source)!r} is neither")
     src_spec = RLEnvSpec.load(path)
+    ensemble = init_policy_kwargs(path, None) is not None
 
     def pretrain(model, spec, run: Path) -> dict:
         if src_spec != spec:
@@ -388,13 +416,34 @@ def _pretrain_from(source: Path, log_std: float):
         model.set_parameters(str(path), exact_match=True, device="cpu")  # weights only, no unpickling
         with torch.no_grad():
             model.policy.log_std.fill_(log_std)
+        if ensemble:
+            from train.ensemble import keep_blocks
+
+            keep_blocks(model.policy)
+            if args.critic_episodes > 0:
+                from wam_ofc_gym.tasks import target_set
+
+                def student(obs):
+                    with torch.no_grad():
+                        t = torch.as_tensor(obs[None], dtype=torch.float32)
+                        return model.policy.get_distribution(t).distribution.mean.numpy()[0].astype(float)
+
+                rng = np.random.default_rng(args.seed)
+                targets = target_set(args.n_targets, rng, args.target_design)
+                critic_mse = _fit_critic(model.policy, spec, student, targets, rng, args)
         record = path.parent / "pretrain.json"
-        pre = json.loads(record.read_text()) if record.is_file() else {}
-        for name in ("agent_bc.zip", "agent_init.zip"):
-            if (path.parent / name).is_file() and (path.parent / name).resolve() != (run / name).resolve():
-                shutil.copyfile(path.parent / name, run / name)
+        pre = json.loads(record.read_text()) if record.is_file() and path.name == "agent_init.zip" else {}
+        # a run's imitation (agent_bc.zip) and starting point beside its agent_init.zip; any other agent file
+        # (a shipped agent, an ensemble) is itself the starting point, so train.select scores it as the imitation
+        sources = ({name: path.parent / name for name in ("agent_bc.zip", "agent_init.zip")}
+                   if path.name == "agent_init.zip" else {"agent_bc.zip": path, "agent_init.zip": path})
+        for name, src in sources.items():
+            if src.is_file() and src.resolve() != (run / name).resolve():
+                shutil.copyfile(src, run / name)
                 spec.save(run / name)
         # train() replaces wall_time_s by this run's (loading only); the imitation's own stays beside it
+        if ensemble and args.critic_episodes > 0:
+            pre = {**pre, "critic_mse": critic_mse}
         return {**pre, "init_from": str(path),
                 "imitation_wall_time_s": pre.get("imitation_wall_time_s", pre.get("wall_time_s"))}
 
@@ -422,6 +471,8 @@ def main(argv: list[str] | None = None, args: Args | None = None):
     # ALGO LOGIC: PPO from hyperparams.yml, with the fine-tuning overrides
     policy_kwargs = ppo_policy_kwargs(args.hyperparams, args.env_id, args.time_features,
                                       activation_fn=getattr(torch.nn, ACTIVATIONS[args.activation]))
+    if args.init_from is not None:  # an ensemble brings its own network
+        policy_kwargs = init_policy_kwargs(Path(args.init_from), policy_kwargs)
     lr = args.finetune_lr
     if args.finetune_lr_final is not None:
         from stable_baselines3.common.utils import LinearSchedule
