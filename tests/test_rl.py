@@ -571,6 +571,10 @@ def test_ship_takes_the_imitation_time_of_an_init_from_run_from_its_source(tmp_p
     assert imitation_wall_time({"wall_time_s": 0.1, "init_from": init, "imitation_wall_time_s": 1600.0}) == 1600.0
     assert imitation_wall_time({"wall_time_s": 0.1, "init_from": init}) == 1675.5
     assert imitation_wall_time({"wall_time_s": 0.1, "init_from": str(tmp_path / "gone" / "agent_init.zip")}) is None
+    # a shipped agent (an ensemble) as the source: its record's imitation time, which sums its members'
+    (src / "ens.train.json").write_text(json.dumps({"pretrain_wall_time_s": 5124.0, "plan_time_s": 1080.0}))
+    assert imitation_wall_time({"wall_time_s": 0.1, "init_from": str(src / "ens.zip")}) == 5124.0
+    assert imitation_wall_time({"wall_time_s": 0.1, "init_from": str(tmp_path / "other.zip")}) is None
 
 
 def test_hard_targets_are_where_the_student_fails():

@@ -36,14 +36,26 @@ def _decisions(file: str, final: int) -> int:
     return steps if steps is not None else (0 if file == "agent_bc.zip" else final)
 
 
+def source_record(pre: dict) -> dict:
+    """The shipped record (``<name>.train.json``) of the agent file a run was fine-tuned from with ``--init-from``
+    (a shipped agent or ensemble, not a run's ``agent_init.zip``); ``{}`` when there is none."""
+    src = Path(pre.get("init_from") or "")
+    if src.suffix != ".zip" or src.name == "agent_init.zip" or not src.with_suffix(".train.json").is_file():
+        return {}
+    return json.loads(src.with_suffix(".train.json").read_text())
+
+
 def imitation_wall_time(pre: dict) -> float | None:
     """The imitation's wall time, s, of a run's ``pretrain`` record: its own, or for a run fine-tuned with
     ``--init-from`` the source imitation's (recorded as ``imitation_wall_time_s``, or read from the source run's
-    ``pretrain.json`` for runs made before that was recorded); ``None`` when unknown."""
+    ``pretrain.json`` for runs made before that was recorded, or from a shipped source agent's record, whose
+    figure for an ensemble sums its members'); ``None`` when unknown."""
     if "init_from" not in pre:
         return pre.get("wall_time_s")
     if pre.get("imitation_wall_time_s") is not None:
         return pre["imitation_wall_time_s"]
+    if source_record(pre):
+        return source_record(pre).get("pretrain_wall_time_s")
     record = Path(pre["init_from"]).parent / "pretrain.json"
     return json.loads(record.read_text()).get("wall_time_s") if record.is_file() else None
 
@@ -100,7 +112,7 @@ def training_record(run: Path, name: str, zip_bytes: bytes) -> dict:
         "paper_targets_curve": paper_curve,
         "decisions": summary["decisions"], "ppo_wall_time_s": summary["wall_time_s"],
         "decisions_per_s": summary["decisions_per_s"], "pretrain_wall_time_s": imitation_wall_time(pre),
-        "plan_time_s": pre.get("plan_time_s"), "n_envs": summary["n_envs"], "torch_threads": summary["torch_threads"],
+        "plan_time_s": pre.get("plan_time_s", source_record(pre).get("plan_time_s")), "n_envs": summary["n_envs"], "torch_threads": summary["torch_threads"],
         "loadavg_1min": summary.get("loadavg_1min"), "stopped_early": summary.get("stopped_early", False),
         "planned_decisions": int(args["env"]["total_timesteps"]), "sha256": hashlib.sha256(zip_bytes).hexdigest(),
         "bytes": len(zip_bytes),
