@@ -46,7 +46,7 @@ def test_ship_writes_the_agent_its_sidecar_and_record(run, tmp_path, monkeypatch
     assert (out / "tiny_s1.zip").read_bytes() == (run / "agent_selected.zip").read_bytes()
     assert SB3Policy.load(out / "tiny_s1.zip").spec.env_id == "WamReach4-v0"
     saved = json.loads((out / "tiny_s1.train.json").read_text())
-    assert saved == rec
+    assert saved == rec and rec["optimizer_state"] == "kept"
     assert rec["seed"] == 1 and rec["decisions"] == 400 and rec["selected"] == "agent.zip"
     assert rec["command"].startswith("python -m train.") and rec["bytes"] == (out / "tiny_s1.zip").stat().st_size
     with pytest.raises(SystemExit, match="exists"):
@@ -61,6 +61,17 @@ def test_ship_writes_the_agent_its_sidecar_and_record(run, tmp_path, monkeypatch
         shutil.copyfile(stopped / "agent.zip", stopped / "checkpoints" / f"agent_{n}_steps.zip")
     rec = ship.main([str(stopped), "--name", "tiny_stopped", "--out", str(out)])
     assert rec["stopped_early"] and rec["decisions"] == 300 and rec["planned_decisions"] == 400
+    # over the limit: shipped without the optimizer's state, acting as the run's agent; still over it: refused
+    full = (run / "agent_selected.zip").read_bytes()
+    lean = ship.without_optimizer_state(full)
+    assert len(lean) < len(full)
+    monkeypatch.setattr(ship, "MAX_AGENT_BYTES", len(lean) + 1)
+    rec = ship.main([str(run), "--name", "lean", "--out", str(out)])
+    assert rec["optimizer_state"] == "dropped" and rec["bytes"] == (out / "lean.zip").stat().st_size == len(lean)
+    a, b = SB3Policy.load(run / "agent_selected.zip"), SB3Policy.load(out / "lean.zip")
+    obs = np.random.default_rng(0).normal(size=(16,) + a.model.observation_space.shape).astype(np.float32)
+    assert np.array_equal(a.model.predict(obs, deterministic=True)[0], b.model.predict(obs, deterministic=True)[0])
+    assert not b.model.actor.optimizer.state_dict()["state"] and a.model.actor.optimizer.state_dict()["state"]
     monkeypatch.setattr(ship, "MAX_AGENT_BYTES", 100)
     with pytest.raises(SystemExit, match="bytes"):
         ship.main([str(run), "--name", "big", "--out", str(out)])

@@ -9,7 +9,9 @@ its validation cost, the library versions; a run stopped before its planned deci
 ``summary.json``, is recorded as such with the decisions of its last checkpoint: :func:`stopped_summary`).
 ``wam-ofc readme`` builds the README's agents table from these
 records; ``wam-ofc reproduce --rl agents --tables-only`` evaluates the agents beside the other controllers.
-Refuses an agent of 2 MB or more (the repository ships small files) and an existing name unless ``--force``.
+An agent of 2 MB or more (the repository ships small files) is shipped without its optimizer's state
+(:func:`without_optimizer_state`: Adam's moments, for resuming training, not for acting), and refused if it is
+still that large; an existing name is refused unless ``--force``.
 """
 
 from __future__ import annotations
@@ -28,6 +30,31 @@ from wam_ofc_gym.rl_agents import checkpoint_decisions
 
 #: Largest agent file shipped in the repository, bytes.
 MAX_AGENT_BYTES = 2 * 1024 * 1024
+
+
+def without_optimizer_state(data: bytes) -> bytes:
+    """The SB3 agent zip ``data`` with its optimizers' per-parameter state (each ``*optimizer.pth`` entry: Adam's
+    moments, twice the weights, used to resume training, never to act) emptied and their parameter groups kept;
+    every other entry is copied unchanged. It loads as before, its optimizers then as fresh ones. ``ValueError``
+    for a zip without an optimizer entry."""
+    import io
+    import zipfile
+
+    import torch
+
+    src, out = zipfile.ZipFile(io.BytesIO(data)), io.BytesIO()
+    if not any(n.endswith("optimizer.pth") for n in src.namelist()):
+        raise ValueError("the agent zip has no optimizer state (*optimizer.pth)")
+    with zipfile.ZipFile(out, "w", zipfile.ZIP_DEFLATED) as dst:
+        for info in src.infolist():
+            raw = src.read(info.filename)
+            if info.filename.endswith("optimizer.pth"):
+                state = torch.load(io.BytesIO(raw), map_location="cpu", weights_only=True)
+                buf = io.BytesIO()
+                torch.save({"state": {}, "param_groups": state["param_groups"]}, buf)
+                raw = buf.getvalue()
+            dst.writestr(info, raw)
+    return out.getvalue()
 
 
 def _decisions(file: str, final: int) -> int:
@@ -139,13 +166,17 @@ def main(argv=None) -> dict:
     for need in (src, run / "selection.json", run / "args.json"):
         if not need.is_file():
             raise SystemExit(f"{need} is missing: train the run, then python -m train.select {run}")
-    data = src.read_bytes()
+    data, optimizer = src.read_bytes(), "kept"
     if len(data) >= MAX_AGENT_BYTES:
-        raise SystemExit(f"{src} is {len(data)} bytes; agents shipped in the repository must be < {MAX_AGENT_BYTES}")
+        full, data, optimizer = len(data), without_optimizer_state(data), "dropped"
+        print(f"{src} is {full} bytes: shipped without its optimizer's state, {len(data)} bytes")
+    if len(data) >= MAX_AGENT_BYTES:
+        raise SystemExit(f"{src} is {len(data)} bytes without its optimizer's state; agents shipped in the "
+                         f"repository must be < {MAX_AGENT_BYTES}")
     dst = out / f"{a.name}.zip"
     if dst.exists() and not a.force:
         raise SystemExit(f"{dst} exists; --force replaces it")
-    record = training_record(run, a.name, data)
+    record = {**training_record(run, a.name, data), "optimizer_state": optimizer}
     out.mkdir(parents=True, exist_ok=True)
     with atomic_open(dst, "wb") as f:
         f.write(data)
