@@ -266,6 +266,9 @@ def runs_table(directories: list, heldout: dict, results: dict) -> str:
                 chosen["file"], f"{(checkpoint_decisions(chosen['file']) or 0) / 1e3:.0f}k")
             if summary.get("members"):  # train.ensemble's agent
                 at = f"ensemble of {summary['members']}"
+            source = str(pre.get("init_from") or "")
+            if chosen["file"] == "agent_bc.zip" and source.endswith(".zip") and not source.endswith("agent_init.zip"):
+                at = "its start"  # fine-tuned from an agent file (train.guided --init-from): no checkpoint better
             rate = summary.get("decisions_per_s", 0)
             out.append(f"| `{directory.name}/{name}` | {seed} | {guard} | {teacher} | {student} | "
                        f"{at} | {chosen['validation_mean_cost']:.0f} / {chosen['validation_median_cost']:.0f} "
