@@ -101,3 +101,39 @@ def test_the_bounds_penalty_pulls_a_saturated_mean_back_into_the_box():
             assert logged["train/bounds_penalty"] > 0
             assert logged["train/entropy_loss"] == pytest.approx(c * logged["train/bounds_penalty"], rel=1e-5)
     assert abs(moved[0.0]) < 0.05 and moved[10.0] < -0.5, moved
+
+
+def test_one_actor_pass_gives_sb3s_values_log_prob_and_the_penalties_gradient():
+    """evaluate_with_penalty: values and log_prob bit for bit SB3's evaluate_actions, the penalty β·KL + c·bounds of
+    the policy's own distribution, and the loss gradient that of the two-pass form (SB3's pass plus one more actor
+    pass for the mean) to float rounding."""
+    from train.anchor import bounds_penalty
+
+    torch.manual_seed(0)
+    model = _model(0.5, bound_coef=2.0)
+    model.set_reference()
+    with torch.no_grad():  # move the policy off its reference and part of its means past the box edge [-2, 2]
+        for p in model.policy.mlp_extractor.policy_net.parameters():
+            p.add_(0.3 * torch.randn_like(p))
+        model.policy.action_net.bias.fill_(2.1)
+    g = torch.Generator().manual_seed(1)
+    obs, act = torch.rand(64, 3, generator=g) * 2 - 1, torch.randn(64, 1, generator=g)
+    policy = model.policy
+
+    def grad(loss):
+        policy.zero_grad()
+        loss.backward()
+        return torch.cat([p.grad.flatten() for p in policy.parameters() if p.grad is not None])
+
+    values, log_prob, neg_pen, kl, bound = model.evaluate_with_penalty(obs, act)
+    g1 = grad((values.squeeze() ** 2).mean() - log_prob.mean() + neg_pen.mean())
+    v0, lp0, _ = policy.evaluate_actions(obs, act)
+    dist = policy.get_distribution(obs).distribution
+    with torch.no_grad():
+        dist_ref = model.reference.get_distribution(obs).distribution
+    pen0 = 0.5 * torch.distributions.kl_divergence(dist, dist_ref).sum(-1) + 2.0 * bounds_penalty(dist.mean, -2.0, 2.0)
+    g0 = grad((v0.squeeze() ** 2).mean() - lp0.mean() - pen0.mean())
+    assert torch.equal(values, v0) and torch.equal(log_prob, lp0)
+    torch.testing.assert_close(-neg_pen, pen0.detach(), rtol=1e-6, atol=1e-7)
+    assert kl > 0 and bound > 0
+    torch.testing.assert_close(g1, g0, rtol=1e-5, atol=1e-7)

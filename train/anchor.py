@@ -91,32 +91,57 @@ class AnchoredPPO(PPO):
         ref.optimizer = None
         self.reference = ref.requires_grad_(False).eval()
 
+    def evaluate_with_penalty(self, obs, actions):
+        """SB3's ``policy.evaluate_actions`` with the penalty in the entropy slot, in one actor pass.
+
+        Args:
+            obs: (B, obs_dim) observations; actions: (B, act_dim) actions, agent units.
+
+        Returns:
+            values (B, 1), log_prob (B,) as SB3's; minus the penalty, (B,): β · KL(π_θ ‖ π_0) (when a reference
+            is set and β > 0) plus c · :func:`bounds_penalty` of the mean; the batch means of the KL and the
+            bounds penalty (``None`` for a term that is off).
+        """
+        import torch as th
+
+        policy = self.policy
+        features = policy.extract_features(obs)  # SB3's evaluate_actions, keeping the distribution
+        if policy.share_features_extractor:
+            latent_pi, latent_vf = policy.mlp_extractor(features)
+        else:
+            latent_pi = policy.mlp_extractor.forward_actor(features[0])
+            latent_vf = policy.mlp_extractor.forward_critic(features[1])
+        distribution = policy._get_action_dist_from_latent(latent_pi)
+        log_prob = distribution.log_prob(actions)
+        values = policy.value_net(latent_vf)
+        dist = distribution.distribution
+        penalty, kl_mean, bound_mean = th.zeros_like(log_prob), None, None
+        if self.kl_coef > 0.0 and self.reference is not None:
+            with th.no_grad():
+                dist0 = self.reference.get_distribution(obs).distribution
+            kl = th.distributions.kl_divergence(dist, dist0).sum(dim=-1)
+            kl_mean = float(kl.mean().detach())
+            penalty = penalty + self.kl_coef * kl
+        if self.bound_coef > 0.0:
+            b = bounds_penalty(dist.mean, self.action_space.low, self.action_space.high)
+            bound_mean = float(b.mean().detach())
+            penalty = penalty + self.bound_coef * b
+        return values, log_prob, -penalty, kl_mean, bound_mean
+
     def train(self) -> None:
         """One PPO update (SB3's), with β · KL(π_θ ‖ π_0) and c · bounds in its loss when their weights are > 0."""
         use_kl = self.kl_coef > 0.0 and self.reference is not None
         if not use_kl and self.bound_coef == 0.0:
             return super().train()
-        import torch as th
-
-        policy, ref, beta, c, kls, bounds = self.policy, self.reference, self.kl_coef, self.bound_coef, [], []
-        plain = policy.evaluate_actions
-        low, high = self.action_space.low, self.action_space.high
+        policy, kls, bounds = self.policy, [], []
 
         def evaluate_actions(obs, actions):
-            values, log_prob, _ = plain(obs, actions)
-            dist = policy.get_distribution(obs).distribution
-            penalty = th.zeros_like(log_prob)
-            if use_kl:
-                with th.no_grad():
-                    dist0 = ref.get_distribution(obs).distribution
-                kl = th.distributions.kl_divergence(dist, dist0).sum(dim=-1)
-                kls.append(float(kl.mean().detach()))
-                penalty = penalty + beta * kl
-            if c > 0.0:
-                b = bounds_penalty(dist.mean, low, high)
-                bounds.append(float(b.mean().detach()))
-                penalty = penalty + c * b
-            return values, log_prob, -penalty
+            values, log_prob, neg_penalty, kl, bound = self.evaluate_with_penalty(obs, actions)
+            if kl is not None:
+                kls.append(kl)
+            if bound is not None:
+                bounds.append(bound)
+            return values, log_prob, neg_penalty
 
         policy.evaluate_actions = evaluate_actions
         ent_coef, self.ent_coef = self.ent_coef, 1.0

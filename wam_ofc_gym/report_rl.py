@@ -214,7 +214,8 @@ def ratio_summary(agent, ilqg, targets, reached=None) -> dict:
 RL_RUN_DIRS = (Path("rl") / "wam7_guard", Path("rl") / "wam7_box", Path("rl") / "wam7_norm", Path("rl") / "scratch",
                Path("rl") / "deep4", Path("rl") / "ens4", Path("rl") / "ens7", Path("rl") / "wam7_members",
                Path("rl") / "ens4b", Path("rl") / "scratch_tf",
-               Path("rl") / "scratch_bc", Path("rl") / "scratch_bcan", Path("rl") / "ensft")
+               Path("rl") / "scratch_bc", Path("rl") / "scratch_bcan", Path("rl") / "ensft",
+               Path("rl") / "scratch_1pass")
 
 _ENV_TASK = {"WamReach4-v0": "wam4", "WamReach7-v0": "wam7"}
 
