@@ -172,6 +172,9 @@ def test_ppo_fine_tunes_an_ensemble_as_one_network_with_actor_and_critic_apart(t
     assert summary["pretrain"]["init_from"] == str(ens) and summary["pretrain"]["critic_mse"] >= 0
     w0, w_bc, w1 = _weights(ens), _weights(run / "agent_bc.zip"), _weights(run / "agent.zip")
     assert all(torch.equal(w0[k], w_bc[k]) for k in w0)
+    w_init = _weights(run / "agent_init.zip")  # PPO's start: the ensemble's actor, its critic refitted
+    assert torch.equal(w_init["action_net.weight"], w0["action_net.weight"])
+    assert not torch.equal(w_init["features_extractor.value.0.weight"], w0["features_extractor.value.0.weight"])
     n_value = w0["features_extractor.value.2.weight"].shape[0]
     assert torch.count_nonzero(w1["action_net.weight"][:, -n_value:]) == 0
     assert torch.count_nonzero(w1["value_net.weight"][:, :-n_value]) == 0

@@ -431,12 +431,15 @@ def _pretrain_from(source: Path, log_std: float, args: Args):
                 rng = np.random.default_rng(args.seed)
                 targets = target_set(args.n_targets, rng, args.target_design)
                 critic_mse = _fit_critic(model.policy, spec, student, targets, rng, args)
+            model.save(run / "agent_init.zip")  # PPO's starting point: the ensemble with its own critic
+            spec.save(run / "agent_init.zip")
         record = path.parent / "pretrain.json"
         pre = json.loads(record.read_text()) if record.is_file() and path.name == "agent_init.zip" else {}
         # a run's imitation (agent_bc.zip) and starting point beside its agent_init.zip; any other agent file
         # (a shipped agent, an ensemble) is itself the starting point, so train.select scores it as the imitation
         sources = ({name: path.parent / name for name in ("agent_bc.zip", "agent_init.zip")}
-                   if path.name == "agent_init.zip" else {"agent_bc.zip": path, "agent_init.zip": path})
+                   if path.name == "agent_init.zip" else {"agent_bc.zip": path} if ensemble
+                   else {"agent_bc.zip": path, "agent_init.zip": path})
         for name, src in sources.items():
             if src.is_file() and src.resolve() != (run / name).resolve():
                 shutil.copyfile(src, run / name)
