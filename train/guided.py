@@ -227,6 +227,19 @@ def bc_scale(labels: np.ndarray) -> np.ndarray:
     return np.maximum(np.asarray(labels, dtype=np.float64).std(axis=0), BC_SCALE_FLOOR)
 
 
+def mean_action(policy):
+    """``obs (obs_dim,) -> policy's mean action (act_dim,)``, agent units, float64, without gradients: the student
+    of DAgger and of the critic fit."""
+    import torch
+
+    def act(obs):
+        with torch.no_grad():
+            t = torch.as_tensor(obs[None], dtype=torch.float32)
+            return policy.get_distribution(t).distribution.mean.numpy()[0].astype(float)
+
+    return act
+
+
 def make_pretrain(args: Args):
     """The ``pretrain`` hook of :func:`train.common.train`: teacher, DAgger, critic fit; returns its stats."""
 
@@ -254,11 +267,7 @@ def make_pretrain(args: Args):
               flush=True)
         policy = model.policy
 
-        def student(obs):
-            with torch.no_grad():
-                t = torch.as_tensor(obs[None], dtype=torch.float32)
-                return policy.get_distribution(t).distribution.mean.numpy()[0].astype(float)
-
+        student = mean_action(policy)
         actor = list(policy.mlp_extractor.policy_net.parameters()) + list(policy.action_net.parameters())
         data_o, data_a, rounds = [], [], []
         scale = inv = None  # --bc-normalize: per-joint label scales from round 0's teacher labels, their inverses
@@ -405,7 +414,6 @@ def _pretrain_from(source: Path, log_std: float, args: Args):
         raise ValueError(f"init_from must be a guided run directory holding agent_init.zip, or an agent .zip; "
                          f"{str(source)!r} is neither")
     src_spec = RLEnvSpec.load(path)
-    ensemble = init_policy_kwargs(path, None) is not None
 
     def pretrain(model, spec, run: Path) -> dict:
         if src_spec != spec:
@@ -416,6 +424,9 @@ def _pretrain_from(source: Path, log_std: float, args: Args):
         model.set_parameters(str(path), exact_match=True, device="cpu")  # weights only, no unpickling
         with torch.no_grad():
             model.policy.log_std.fill_(log_std)
+        from wam_ofc_gym.policies.features import EnsembleFeatures
+
+        ensemble = isinstance(model.policy.features_extractor, EnsembleFeatures)  # init_policy_kwargs' network
         if ensemble:
             from train.ensemble import keep_blocks
 
@@ -423,14 +434,9 @@ def _pretrain_from(source: Path, log_std: float, args: Args):
             if args.critic_episodes > 0:
                 from wam_ofc_gym.tasks import target_set
 
-                def student(obs):
-                    with torch.no_grad():
-                        t = torch.as_tensor(obs[None], dtype=torch.float32)
-                        return model.policy.get_distribution(t).distribution.mean.numpy()[0].astype(float)
-
                 rng = np.random.default_rng(args.seed)
                 targets = target_set(args.n_targets, rng, args.target_design)
-                critic_mse = _fit_critic(model.policy, spec, student, targets, rng, args)
+                critic_mse = _fit_critic(model.policy, spec, mean_action(model.policy), targets, rng, args)
             model.save(run / "agent_init.zip")  # PPO's starting point: the ensemble with its own critic
             spec.save(run / "agent_init.zip")
         record = path.parent / "pretrain.json"

@@ -26,7 +26,7 @@ from pathlib import Path
 import numpy as np
 
 from train.select import checkpoints
-from wam_ofc_gym.rl_agents import checkpoint_decisions
+from wam_ofc_gym.rl_agents import checkpoint_decisions, from_agent_file
 
 #: Largest agent file shipped in the repository, bytes.
 MAX_AGENT_BYTES = 2 * 1024 * 1024
@@ -66,10 +66,10 @@ def _decisions(file: str, final: int) -> int:
 def source_record(pre: dict) -> dict:
     """The shipped record (``<name>.train.json``) of the agent file a run was fine-tuned from with ``--init-from``
     (a shipped agent or ensemble, not a run's ``agent_init.zip``); ``{}`` when there is none."""
-    src = Path(pre.get("init_from") or "")
-    if src.suffix != ".zip" or src.name == "agent_init.zip" or not src.with_suffix(".train.json").is_file():
+    if not from_agent_file(pre.get("init_from")):
         return {}
-    return json.loads(src.with_suffix(".train.json").read_text())
+    record = Path(pre["init_from"]).with_suffix(".train.json")
+    return json.loads(record.read_text()) if record.is_file() else {}
 
 
 def imitation_wall_time(pre: dict) -> float | None:
@@ -81,8 +81,9 @@ def imitation_wall_time(pre: dict) -> float | None:
         return pre.get("wall_time_s")
     if pre.get("imitation_wall_time_s") is not None:
         return pre["imitation_wall_time_s"]
-    if source_record(pre):
-        return source_record(pre).get("pretrain_wall_time_s")
+    shipped = source_record(pre)
+    if shipped:
+        return shipped.get("pretrain_wall_time_s")
     record = Path(pre["init_from"]).parent / "pretrain.json"
     return json.loads(record.read_text()).get("wall_time_s") if record.is_file() else None
 

@@ -19,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .rl_agents import checkpoint_decisions
+from .rl_agents import checkpoint_decisions, from_agent_file
 
 __all__ = ["RL_ABLATION_RESULTS", "RL_HELDOUT", "RL_RECIPE_DIR", "RL_RESULTS", "agents_table", "heldout_table",
            "load_agent_records", "recipe_table", "rl_table"]
@@ -208,9 +208,11 @@ def ratio_summary(agent, ilqg, targets, reached=None) -> dict:
 #: teacher's guard (``wam7_guard``: the +-25 N m box on every joint; ``wam7_box``: a per-joint box, ``--torque-limit``;
 #: ``wam7_norm``: ``--bc-normalize``), PPO from scratch (``scratch``: the observation alone; ``scratch_tf``: with the
 #: time-to-go features; ``scratch_bc``: and the bounds penalty; ``scratch_bcan``: and the learning rate annealed to 0,
-#: today's default), the deeper 4-DoF imitations (``deep4``), second imitations of
+#: today's recipe), the deeper 4-DoF imitations (``deep4``), second imitations of
 #: a teacher and their ensembles (``ens4``, ``ens4b``: seed 3's; ``ens7``; ``wam7_members``: today's 7-DoF defaults),
-#: each set a directory of ``<set>__sN.{args,selection,summary}.json``.
+#: the shipped ensembles fine-tuned by PPO (``ensft``) and ``scratch_bcan``'s recipe with one actor pass per
+#: minibatch (``scratch_1pass``, the shipped ppo_wam4_sN), each set a directory of
+#: ``<set>__sN.{args,selection,summary}.json``.
 RL_RUN_DIRS = (Path("rl") / "wam7_guard", Path("rl") / "wam7_box", Path("rl") / "wam7_norm", Path("rl") / "scratch",
                Path("rl") / "deep4", Path("rl") / "ens4", Path("rl") / "ens7", Path("rl") / "wam7_members",
                Path("rl") / "ens4b", Path("rl") / "scratch_tf",
@@ -267,8 +269,7 @@ def runs_table(directories: list, heldout: dict, results: dict) -> str:
                 chosen["file"], f"{(checkpoint_decisions(chosen['file']) or 0) / 1e3:.0f}k")
             if summary.get("members"):  # train.ensemble's agent
                 at = f"ensemble of {summary['members']}"
-            source = str(pre.get("init_from") or "")
-            if chosen["file"] == "agent_bc.zip" and source.endswith(".zip") and not source.endswith("agent_init.zip"):
+            if chosen["file"] == "agent_bc.zip" and from_agent_file(pre.get("init_from")):
                 at = "its start"  # fine-tuned from an agent file (train.guided --init-from): no checkpoint better
             rate = summary.get("decisions_per_s", 0)
             out.append(f"| `{directory.name}/{name}` | {seed} | {guard} | {teacher} | {student} | "

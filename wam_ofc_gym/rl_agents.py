@@ -14,6 +14,13 @@ def checkpoint_decisions(name: str) -> int | None:
     return int(found[0]) if found else None
 
 
+def from_agent_file(init_from) -> bool:
+    """True when a run's ``--init-from`` (its ``pretrain`` record's ``init_from``) is an agent ``.zip`` (a shipped
+    agent or ensemble), which is itself the run's start, and not a run's ``agent_init.zip`` (an imitation)."""
+    src = Path(init_from or "")
+    return src.suffix == ".zip" and src.name != "agent_init.zip"
+
+
 def rl_controller_name(path: str | os.PathLike) -> str:
     """The result key of an RL agent in ``results.json``: ``"rl:"`` + the file's stem (``agents/ppo_s1.zip`` ->
     ``"rl:ppo_s1"``)."""
