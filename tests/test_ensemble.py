@@ -159,9 +159,10 @@ def test_ppo_fine_tunes_an_ensemble_as_one_network_with_actor_and_critic_apart(t
     """train.guided --init-from an ensemble's zip: the run starts from the ensemble (copied in as agent_bc.zip,
     so train.select scores it), refits its critic, and PPO moves the members' layers while the action layer's
     weights on the value features and the value layer's on the members' stay exactly 0 (keep_blocks); the result
-    is still an ensemble network the safe loader takes. keep_blocks refuses a plain policy."""
+    is still an ensemble network the safe loader takes. keep_blocks refuses a plain policy. Unset, the KL penalty
+    toward the start is ENSEMBLE_KL_COEF's."""
     from train.ensemble import keep_blocks, main as ensemble
-    from train.guided import Args, main
+    from train.guided import ENSEMBLE_KL_COEF, Args, main
 
     a = _agent(tmp_path, 1, [32, 32], "a")
     b = _agent(tmp_path, 2, [16, 24], "b")
@@ -170,6 +171,8 @@ def test_ppo_fine_tunes_an_ensemble_as_one_network_with_actor_and_critic_apart(t
                                      eval_freq=10**9, checkpoint_freq=0, exp_name="ft", init_from=str(ens),
                                      critic_episodes=1, finetune_lr_final=None))
     assert summary["pretrain"]["init_from"] == str(ens) and summary["pretrain"]["critic_mse"] >= 0
+    # unset --finetune-kl-coef from an ensemble: the KL penalty toward the ensemble (ENSEMBLE_KL_COEF), recorded
+    assert json.loads((run / "args.json").read_text())["args"]["finetune_kl_coef"] == ENSEMBLE_KL_COEF > 0
     w0, w_bc, w1 = _weights(ens), _weights(run / "agent_bc.zip"), _weights(run / "agent.zip")
     assert all(torch.equal(w0[k], w_bc[k]) for k in w0)
     w_init = _weights(run / "agent_init.zip")  # PPO's start: the ensemble's actor, its critic refitted

@@ -164,7 +164,7 @@ def test_runs_table_scores_each_run_against_ilqg_on_the_same_episodes(tmp_path):
     """runs_table: one row per run file set; the guard's replaced / dropped counts, DAgger's round-0 teacher cost
     and the range of its student rounds; the selected candidate's held-out shares within 1.2x / 1.5x of ILQG's
     per-target means (ILQG's misses left out, as train.heldout does) and its paper costs over ILQG's v*; "-" for
-    what a PPO-only run did not do."""
+    what a PPO-only run did not do; a set name may hold a dot (kl0.1)."""
     from wam_ofc_gym.report_rl import runs_table
 
     sel = {"selected": "checkpoints/agent_200000_steps.zip", "seed": 7, "validation_targets": 3, "validation_trials": 2,
@@ -174,22 +174,54 @@ def test_runs_table_scores_each_run_against_ilqg_on_the_same_episodes(tmp_path):
                            "validation_median_cost": 150.2, "paper_costs": {"center": 150.0},
                            # per-target means 110, 140, 500 against ILQG's 100: ratios 1.1, 1.4, 5.0
                            "validation_costs": [100.0, 120.0, 130.0, 150.0, 400.0, 600.0]}]}
-    (tmp_path / "g__s2.selection.json").write_text(json.dumps(sel))
-    (tmp_path / "g__s2.args.json").write_text(json.dumps({"args": {"env_id": "WamReach4-v0"}}))
+    (tmp_path / "g0.1__s2.selection.json").write_text(json.dumps(sel))
+    (tmp_path / "g0.1__s2.args.json").write_text(json.dumps({"args": {"env_id": "WamReach4-v0"}}))
     pre = {"guarded": [{"action": "replaced"}, {"action": "dropped"}, {"action": "replaced"}],
            "dagger": [{"rollout_mean_cost": 99.94}, {"rollout_mean_cost": 5000.4}, {"rollout_mean_cost": 700.6}]}
-    (tmp_path / "g__s2.summary.json").write_text(json.dumps({"pretrain": pre, "decisions": 0, "decisions_per_s": 812.4}))
+    (tmp_path / "g0.1__s2.summary.json").write_text(json.dumps({"pretrain": pre, "decisions": 0, "decisions_per_s": 812.4}))
     heldout = {"targets_m": [[0.5, 0.0, 0.2]] * 3, "agents": [
         {"env_id": "WamReach4-v0", "seed": 7, "held_out": "3 targets x 2 noisy trials", "ilqg_missed": [],
          "ilqg_costs": [[100.0, 100.0]] * 3}]}
     results = {"tasks": {"wam4": {"center": {"ilqg": {"total_cost": {"mean": 100.0}}}}}}
     rows = runs_table([tmp_path], heldout, results).splitlines()
     assert len(rows) == 3
-    assert rows[2] == ("| `" + tmp_path.name + "/g` | 2 | 2 / 1 | 99.9 | 701–5000 | 200k | 160 / 150 | 33 % / 67 % "
+    assert rows[2] == ("| `" + tmp_path.name + "/g0.1` | 2 | 2 / 1 | 99.9 | 701–5000 | 200k | 160 / 150 | 33 % / 67 % "
                        "| 1.50 | 812 |"), rows[2]
     heldout["agents"][0]["ilqg_missed"] = [1]  # the 1.4x target left out: 1 of 2 within 1.2x and within 1.5x
     assert "| 50 % / 50 % |" in runs_table([tmp_path], heldout, results)
-    (tmp_path / "g__s2.summary.json").write_text(json.dumps({"decisions": 3000000}))
+    (tmp_path / "g0.1__s2.summary.json").write_text(json.dumps({"decisions": 3000000}))
     heldout["agents"][0]["seed"] = 8  # no held-out record of these episodes
     row = runs_table([tmp_path], heldout, results).splitlines()[2]
-    assert row.startswith(f"| `{tmp_path.name}/g` | 2 | - | - | - | 200k |") and row.endswith("| - | 1.50 | - |"), row
+    assert row.startswith(f"| `{tmp_path.name}/g0.1` | 2 | - | - | - | 200k |") and row.endswith("| - | 1.50 | - |"), row
+
+
+def test_kl_table_pairs_each_start_and_seed_across_kl_weights(tmp_path):
+    """kl_table: one row per (start, PPO seed) of the runs fine-tuned from an agent file, one column per β, each
+    cell the selected / last held-out means and the selected median ("its start" when the start was kept); the
+    comparison line averages only the pairs that ran both β = 0 and β; runs from an imitation are left out."""
+    from wam_ofc_gym.report_rl import kl_table
+
+    def run(directory, name, seed, beta, init_from, means, selected):
+        directory.mkdir(exist_ok=True)
+        files = ["agent_bc.zip"] + [f"checkpoints/agent_{k}00000_steps.zip" for k in range(1, len(means))]
+        cands = [{"file": f, "validation_mean_cost": m, "validation_median_cost": m - 10.0}
+                 for f, m in zip(files, means)]
+        (directory / f"{name}__s{seed}.selection.json").write_text(
+            json.dumps({"selected": files[selected], "candidates": cands}))
+        (directory / f"{name}__s{seed}.args.json").write_text(
+            json.dumps({"args": {"seed": seed, "finetune_kl_coef": beta, "init_from": init_from}}))
+
+    plain, kl = tmp_path / "plain", tmp_path / "kl"
+    run(plain, "ft", 1, 0.0, "agents/ens_s1.zip", [130.0, 140.0, 150.0], 0)
+    run(plain, "ft", 2, 0.0, "agents/ens_s2.zip", [120.0, 110.0, 112.0], 1)
+    run(plain, "ft", 3, 0.0, "agents/ens_s3.zip", [125.0, 100.0], 1)  # no β = 0.1 run: not in the comparison
+    run(kl, "ft_kl0.1", 1, 0.1, "agents/ens_s1.zip", [130.0, 121.0, 120.0], 2)
+    run(kl, "ft_kl0.1", 2, 0.1, "agents/ens_s2.zip", [120.0, 108.0, 118.0], 1)
+    run(kl, "imit", 4, 0.1, "runs/x/agent_init.zip", [1.0, 1.0], 1)  # from an imitation: left out
+    lines = kl_table([plain, kl]).splitlines()
+    assert lines[0] == "| start (its held-out mean) | PPO seed | β = 0 | β = 0.1 |"
+    assert lines[2] == "| `ens_s1` (130.0) | 1 | its start / 150.0 (median 120) | 120.0 / 120.0 (median 110) |"
+    assert lines[3] == "| `ens_s2` (120.0) | 2 | 110.0 / 112.0 (median 100) | 108.0 / 118.0 (median 98) |"
+    assert lines[4] == "| `ens_s3` (125.0) | 3 | 100.0 / 100.0 (median 90) | - |"
+    assert lines[-1] == ("β = 0.1 against β = 0 over the 2 starts and PPO seeds that ran both: selected 114.0 "
+                         "against 120.0, last 119.0 against 131.0, largest last − selected 10.0 against 20.0.")

@@ -291,6 +291,7 @@ def test_guided_imitation_smoke(tmp_path):
     _, run, summary = main(args=args)
     pre = summary["pretrain"]
     assert summary["decisions"] == 0 and [r["rollout"] for r in pre["dagger"]] == ["teacher", "student", "student"]
+    assert json.loads((run / "args.json").read_text())["args"]["finetune_kl_coef"] == 0.0  # unset, from an imitation
     assert pre["dagger"][0]["bc_mse"] < 0.01  # the teacher's own reach is fitted (agent units, [-1, 1])
     for rec in pre["dagger"]:  # the 3 costliest of the round's 4 episodes, all to target 0, costliest first
         worst = rec["worst_episodes"]
@@ -432,6 +433,15 @@ def test_guided_rejects_a_gae_lambda_outside_0_1(tmp_path):
 
     with pytest.raises(ValueError, match=r"finetune_gae_lambda must be in \[0, 1\], got 1.5"):
         main(["--finetune-gae-lambda", "1.5", "--run-dir", str(tmp_path)])
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_guided_rejects_a_negative_kl_coef(tmp_path):
+    """--finetune-kl-coef below 0 is a ValueError naming the argument, before any run directory or plan is made."""
+    from train.guided import main
+
+    with pytest.raises(ValueError, match=r"finetune_kl_coef must be a finite number >= 0, got -0.1"):
+        main(["--finetune-kl-coef", "-0.1", "--run-dir", str(tmp_path)])
     assert list(tmp_path.iterdir()) == []
 
 

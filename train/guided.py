@@ -49,6 +49,7 @@ from __future__ import annotations
 
 import json
 import time
+import dataclasses
 from collections import deque
 from dataclasses import dataclass
 from pathlib import Path
@@ -150,8 +151,10 @@ class Args(TrainArgs):
     is unbiased however far the critic, fitted to the deterministic imitation's returns and learning at PPO's
     small rate, is from the stochastic policy's returns; with 0.95 (hyperparams.yml's, the recipe before) the
     held-out median cost rose through fine-tuning for every seed, with 1 it stays flat"""
-    finetune_kl_coef: float = 0.0
-    """weight β of the penalty β·KL(π ‖ π_imitation) in PPO's loss, nats per state (train/anchor.py; 0: plain PPO)"""
+    finetune_kl_coef: float | None = None
+    """weight β of the penalty β·KL(π ‖ π_imitation) in PPO's loss, nats per state (train/anchor.py; 0: plain
+    PPO); unset: :data:`ENSEMBLE_KL_COEF` when --init-from is an ensemble (``train.ensemble``'s file, π_imitation
+    the ensemble itself), else 0"""
     init_from: str | None = None
     """start the fine-tuning from another run's finished imitation (its run directory or ``agent_init.zip``:
     the imitating policy, log std and fitted critic), skipping the teacher, DAgger and the critic fit; with the
@@ -172,6 +175,14 @@ class Args(TrainArgs):
 ENV_DEFAULTS = {"WamReach4-v0": {"total_timesteps": 1200000, "augment": 0, "bc_normalize": False},
                 "WamReach7-v0": {"total_timesteps": 0, "augment": 2, "bc_normalize": False}}
 
+#: ``--finetune-kl-coef`` of a run fine-tuned from an ensemble. Measured from the shipped 4-DoF ensembles with
+#: their own PPO seeds (``reference/rl/ensftkl/`` against plain PPO's ``reference/rl/ensft/``): β = 0.1 lowered the
+#: selected and the last checkpoint's held-out mean on average, and for seed 1, whose plain fine-tuning never
+#: beat its start and ended with a reach that blows up, its last checkpoint was its best; β = 0.01 did not stop
+#: the blow-ups. From a plain imitation, plain PPO (β = 0) repaired reaches that a KL penalty kept
+#: (``reference/rl/finetune_ablation/``), so β = 0 stays the default there.
+ENSEMBLE_KL_COEF = 0.1
+
 #: Smallest per-joint label scale of ``--bc-normalize`` (agent units): a joint whose labels hardly vary is not
 #: fitted more closely than 1 % of its box.
 BC_SCALE_FLOOR = 0.01
@@ -180,7 +191,6 @@ BC_SCALE_FLOOR = 0.01
 def resolve_env_defaults(args: Args) -> Args:
     """``args`` with its unset ``total_timesteps`` / ``augment`` taken from :data:`ENV_DEFAULTS` (an env without
     an entry gets the 4-DoF arm's); negative values are a ``ValueError``."""
-    import dataclasses
 
     defaults = ENV_DEFAULTS.get(args.env_id, ENV_DEFAULTS["WamReach4-v0"])
     out = dataclasses.replace(args, **{k: v for k, v in defaults.items() if getattr(args, k) is None})
@@ -482,6 +492,13 @@ def main(argv: list[str] | None = None, args: Args | None = None):
                                       activation_fn=getattr(torch.nn, ACTIVATIONS[args.activation]))
     if args.init_from is not None:  # an ensemble brings its own network
         policy_kwargs = init_policy_kwargs(Path(args.init_from), policy_kwargs)
+    if args.finetune_kl_coef is None:
+        fx = (policy_kwargs or {}).get("features_extractor_class")
+        ensemble = fx is not None and fx.__name__ == "EnsembleFeatures"
+        args = dataclasses.replace(args, finetune_kl_coef=ENSEMBLE_KL_COEF if ensemble else 0.0)
+    from train.anchor import check_weight
+
+    check_weight("finetune_kl_coef", args.finetune_kl_coef)
     lr = args.finetune_lr
     if args.finetune_lr_final is not None:
         from stable_baselines3.common.utils import LinearSchedule

@@ -319,8 +319,9 @@ def update_readme(readme: str | Path, results: str | Path, bench: str | Path, ch
         par_res = json.loads(par.read_text())
         why = _parallel_why_from_files(Path(results), par, Path(bench).with_name(OVERHEAD_BENCH))
         blocks["parallel"] = lambda results, bench: parallel_table(results, par_res, why)
-    from .report_rl import (RL_ABLATION_RESULTS, RL_HELDOUT, RL_RECIPE_DIR, RL_RESULTS, RL_RUN_DIRS, agents_table,
-                            heldout_table, load_agent_records, recipe_table, rl_table, runs_table)
+    from .report_rl import (RL_ABLATION_RESULTS, RL_HELDOUT, RL_KL_DIRS, RL_RECIPE_DIR, RL_RESULTS, RL_RUN_DIRS,
+                            agents_table, heldout_table, kl_table, load_agent_records, recipe_table, rl_table,
+                            runs_table)
 
     for name, rel in (("rl", RL_RESULTS), ("rl_ablation", RL_ABLATION_RESULTS)):
         rl = Path(results).parent / rel
@@ -329,6 +330,9 @@ def update_readme(readme: str | Path, results: str | Path, bench: str | Path, ch
     recipes = Path(results).parent / RL_RECIPE_DIR
     if (recipes / "index.json").exists():
         blocks["rl_recipe"] = lambda results, bench: recipe_table(recipes)
+    kl_dirs = [Path(results).parent / d for d in RL_KL_DIRS]
+    if all(d.is_dir() for d in kl_dirs):
+        blocks["rl_kl"] = lambda results, bench: kl_table(kl_dirs)
     heldout = Path(results).parent / RL_HELDOUT
     if heldout.exists():
         h = json.loads(heldout.read_text())

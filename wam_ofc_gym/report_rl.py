@@ -8,6 +8,8 @@
   recipes (:data:`RL_RECIPE_DIR`; :func:`recipe_table`);
 * ``reference/rl/heldout.json``: ``python -m train.heldout agents/*.zip --out reference/rl/heldout.json``
   (each shipped agent against ILQG on the selection's held-out targets; :data:`RL_HELDOUT`, :func:`heldout_table`);
+* ``reference/rl/ensft/``, ``reference/rl/ensftkl/``: ``train.select`` outputs and ``args.json`` of the ensembles'
+  PPO fine-tuning by KL weight (:data:`RL_KL_DIRS`; :func:`kl_table`);
 * ``agents/<name>.train.json``: written by ``python -m train.ship`` beside each shipped agent (how it was
   trained; :func:`agents_table`).
 """
@@ -21,8 +23,8 @@ import numpy as np
 
 from .rl_agents import checkpoint_decisions, from_agent_file
 
-__all__ = ["RL_ABLATION_RESULTS", "RL_HELDOUT", "RL_RECIPE_DIR", "RL_RESULTS", "agents_table", "heldout_table",
-           "load_agent_records", "recipe_table", "rl_table"]
+__all__ = ["RL_ABLATION_RESULTS", "RL_HELDOUT", "RL_KL_DIRS", "RL_RECIPE_DIR", "RL_RESULTS", "agents_table",
+           "heldout_table", "kl_table", "load_agent_records", "recipe_table", "rl_table"]
 
 #: The reproduction run with the shipped agents, looked up beside ``results.json``.
 RL_RESULTS = Path("rl") / "results.json"
@@ -211,13 +213,14 @@ def ratio_summary(agent, ilqg, targets, reached=None) -> dict:
 #: today's recipe), the deeper 4-DoF imitations (``deep4``), second imitations of
 #: a teacher and their ensembles (``ens4``, ``ens4b``: seed 3's; ``ens7``; ``wam7_members``: today's 7-DoF defaults),
 #: the shipped ensembles fine-tuned by PPO (``ensft``) and ``scratch_bcan``'s recipe with one actor pass per
-#: minibatch (``scratch_1pass``, the shipped ppo_wam4_sN), each set a directory of
+#: minibatch (``scratch_1pass``, the shipped ppo_wam4_sN) and the ensembles fine-tuned with a KL penalty toward
+#: their start (``ensftkl``), each set a directory of
 #: ``<set>__sN.{args,selection,summary}.json``.
 RL_RUN_DIRS = (Path("rl") / "wam7_guard", Path("rl") / "wam7_box", Path("rl") / "wam7_norm", Path("rl") / "scratch",
                Path("rl") / "deep4", Path("rl") / "ens4", Path("rl") / "ens7", Path("rl") / "wam7_members",
                Path("rl") / "ens4b", Path("rl") / "scratch_tf",
                Path("rl") / "scratch_bc", Path("rl") / "scratch_bcan", Path("rl") / "ensft",
-               Path("rl") / "scratch_1pass")
+               Path("rl") / "scratch_1pass", Path("rl") / "ensftkl")
 
 _ENV_TASK = {"WamReach4-v0": "wam4", "WamReach7-v0": "wam7"}
 
@@ -249,7 +252,7 @@ def runs_table(directories: list, heldout: dict, results: dict) -> str:
            "| paper targets, noise-free ÷ ILQG's v* | decisions/s |", "|---|---|---|---|---|---|---|---|---|---|"]
     for directory in map(Path, directories):
         for sel_file in sorted(directory.glob("*__s*.selection.json")):
-            name, seed = sel_file.name.split(".")[0].rsplit("__s", 1)
+            name, seed = sel_file.name[:-len(".selection.json")].rsplit("__s", 1)  # a name may hold a dot (kl0.1)
             sel = json.loads(sel_file.read_text())
             args = json.loads((directory / f"{name}__s{seed}.args.json").read_text())
             summary = json.loads((directory / f"{name}__s{seed}.summary.json").read_text())
@@ -277,3 +280,54 @@ def runs_table(directories: list, heldout: dict, results: dict) -> str:
                        f"| {_heldout_shares(chosen['validation_costs'], sel, heldout, env_id)} | {paper} "
                        f"| {f'{rate:.0f}' if rate else '-'} |")
     return "\n".join(out)
+
+
+#: The run sets of :func:`kl_table`: the shipped ensembles fine-tuned by plain PPO (``ensft``) and with a KL
+#: penalty toward their start (``ensftkl``), looked up beside ``results.json``.
+RL_KL_DIRS = (Path("rl") / "ensft", Path("rl") / "ensftkl")
+
+
+def kl_table(directories: list) -> str:
+    """PPO fine-tuning of an agent file (``train.guided --init-from``) by ``--finetune-kl-coef`` β, from the runs'
+    ``<set>__sN.{args,selection}.json`` in ``directories``: one row per start and PPO seed, one column per β, each
+    cell the held-out mean cost (``train.select``'s validation episodes) of the selected / the last candidate and
+    the selected one's median ("its start" when no checkpoint beat it); then, for each β > 0, a line comparing it
+    with β = 0 over the (start, PPO seed) pairs that ran both: the mean of the selected and of the last
+    candidates' held-out means and the largest last − selected. Runs from an imitation are left out."""
+    runs, starts = {}, {}
+    for directory in map(Path, directories):
+        for sel_file in sorted(directory.glob("*__s*.selection.json")):
+            stem = sel_file.name[:-len(".selection.json")]
+            args = json.loads((directory / f"{stem}.args.json").read_text())["args"]
+            if not from_agent_file(args.get("init_from")):
+                continue
+            sel = json.loads(sel_file.read_text())
+            rows = sel["candidates"]
+            chosen = next(c for c in rows if c["file"] == sel["selected"])
+            start = Path(args["init_from"]).stem
+            starts[start] = rows[0]["validation_mean_cost"]
+            runs[(start, args["seed"], float(args.get("finetune_kl_coef") or 0.0))] = (
+                chosen["validation_mean_cost"], rows[-1]["validation_mean_cost"], chosen["validation_median_cost"],
+                chosen is rows[0])
+    betas = sorted({b for _, _, b in runs})
+    out = ["| start (its held-out mean) | PPO seed | " + " | ".join(f"β = {b:g}" for b in betas) + " |",
+           "|---|---|" + "---|" * len(betas)]
+    for start, seed in sorted({(s, n) for s, n, _ in runs}, key=lambda k: (k[0], k[1])):
+        cells = []
+        for b in betas:
+            r = runs.get((start, seed, b))
+            cells.append("-" if r is None else
+                         f"{'its start' if r[3] else f'{r[0]:.1f}'} / {r[1]:.1f} (median {r[2]:.0f})")
+        out.append(f"| `{start}` ({starts[start]:.1f}) | {seed} | " + " | ".join(cells) + " |")
+    lines = []
+    for b in (b for b in betas if b > 0):
+        pairs = [(s, n) for s, n, x in runs if x == b and (s, n, 0.0) in runs]
+        if not pairs:
+            continue
+        new, old = (np.array([runs[(s, n, x)][:2] for s, n in pairs]) for x in (b, 0.0))
+        what = "start and PPO seed that ran" if len(pairs) == 1 else "starts and PPO seeds that ran"
+        lines.append(f"β = {b:g} against β = 0 over the {len(pairs)} {what} both: selected "
+                     f"{new[:, 0].mean():.1f} against {old[:, 0].mean():.1f}, last {new[:, 1].mean():.1f} against "
+                     f"{old[:, 1].mean():.1f}, largest last − selected {(new[:, 1] - new[:, 0]).max():.1f} against "
+                     f"{(old[:, 1] - old[:, 0]).max():.1f}.")
+    return "\n".join(out + ([""] + lines if lines else []))
