@@ -223,5 +223,5 @@ def test_kl_table_pairs_each_start_and_seed_across_kl_weights(tmp_path):
     assert lines[2] == "| `ens_s1` (130.0) | 1 | its start / 150.0 (median 120) | 120.0 / 120.0 (median 110) |"
     assert lines[3] == "| `ens_s2` (120.0) | 2 | 110.0 / 112.0 (median 100) | 108.0 / 118.0 (median 98) |"
     assert lines[4] == "| `ens_s3` (125.0) | 3 | 100.0 / 100.0 (median 90) | - |"
-    assert lines[-1] == ("β = 0.1 against β = 0 over the 2 starts and PPO seeds that ran both: selected 114.0 "
+    assert lines[-1] == ("β = 0.1 against β = 0 over the 2 (start, PPO seed) pairs that ran both: selected 114.0 "
                          "against 120.0, last 119.0 against 131.0, largest last − selected 10.0 against 20.0.")

@@ -325,9 +325,9 @@ def kl_table(directories: list) -> str:
         if not pairs:
             continue
         new, old = (np.array([runs[(s, n, x)][:2] for s, n in pairs]) for x in (b, 0.0))
-        what = "start and PPO seed that ran" if len(pairs) == 1 else "starts and PPO seeds that ran"
-        lines.append(f"β = {b:g} against β = 0 over the {len(pairs)} {what} both: selected "
-                     f"{new[:, 0].mean():.1f} against {old[:, 0].mean():.1f}, last {new[:, 1].mean():.1f} against "
+        what = "pair" if len(pairs) == 1 else "pairs"
+        lines.append(f"β = {b:g} against β = 0 over the {len(pairs)} (start, PPO seed) {what} that ran both: "
+                     f"selected {new[:, 0].mean():.1f} against {old[:, 0].mean():.1f}, last {new[:, 1].mean():.1f} against "
                      f"{old[:, 1].mean():.1f}, largest last − selected {(new[:, 1] - new[:, 0]).max():.1f} against "
                      f"{(old[:, 1] - old[:, 0]).max():.1f}.")
     return "\n".join(out + ([""] + lines if lines else []))
