@@ -47,9 +47,9 @@ with ``python -m train.evaluate <run>/agent.zip``. ``--init-from RUN`` fine-tune
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import time
-import dataclasses
 from collections import deque
 from dataclasses import dataclass
 from pathlib import Path
@@ -178,8 +178,9 @@ ENV_DEFAULTS = {"WamReach4-v0": {"total_timesteps": 1200000, "augment": 0, "bc_n
 #: ``--finetune-kl-coef`` of a run fine-tuned from an ensemble. Measured from the shipped 4-DoF ensembles with
 #: their own PPO seeds (``reference/rl/ensftkl/`` against plain PPO's ``reference/rl/ensft/``): β = 0.1 lowered the
 #: selected and the last checkpoint's held-out mean on average, and for seed 1, whose plain fine-tuning never
-#: beat its start and ended with a reach that blows up, its last checkpoint was its best; β = 0.01 did not stop
-#: the blow-ups. From a plain imitation, plain PPO (β = 0) repaired reaches that a KL penalty kept
+#: beat its start and ended with reaches that blow up, its last checkpoint was its best with PPO seed 1 (with PPO
+#: seed 101 it still had blow-ups in mid-run, fewer than plain PPO's); β = 0.01 did not stop the blow-ups, β = 1
+#: did not either and ended worse. From a plain imitation, plain PPO (β = 0) repaired reaches that a KL penalty kept
 #: (``reference/rl/finetune_ablation/``), so β = 0 stays the default there.
 ENSEMBLE_KL_COEF = 0.1
 
@@ -191,7 +192,6 @@ BC_SCALE_FLOOR = 0.01
 def resolve_env_defaults(args: Args) -> Args:
     """``args`` with its unset ``total_timesteps`` / ``augment`` taken from :data:`ENV_DEFAULTS` (an env without
     an entry gets the 4-DoF arm's); negative values are a ``ValueError``."""
-
     defaults = ENV_DEFAULTS.get(args.env_id, ENV_DEFAULTS["WamReach4-v0"])
     out = dataclasses.replace(args, **{k: v for k, v in defaults.items() if getattr(args, k) is None})
     for name in ("total_timesteps", "augment"):
@@ -401,8 +401,14 @@ def init_policy_kwargs(source: Path, default: dict | None) -> dict | None:
     if not path.is_file():
         return default
     kwargs = sb3_zip.custom_objects(sb3_zip.read_data(path), PPO, path).get("policy_kwargs") or {}
-    fx = kwargs.get("features_extractor_class")
-    return kwargs if fx is not None and fx.__name__ == "EnsembleFeatures" else default
+    return kwargs if is_ensemble(kwargs) else default
+
+
+def is_ensemble(policy_kwargs: dict | None) -> bool:
+    """True when ``policy_kwargs`` (SB3's) name an :class:`~wam_ofc_gym.policies.features.EnsembleFeatures`
+    extractor, i.e. a ``train.ensemble`` network."""
+    fx = (policy_kwargs or {}).get("features_extractor_class")
+    return fx is not None and fx.__name__ == "EnsembleFeatures"
 
 
 def _pretrain_from(source: Path, log_std: float, args: Args):
@@ -492,10 +498,9 @@ def main(argv: list[str] | None = None, args: Args | None = None):
                                       activation_fn=getattr(torch.nn, ACTIVATIONS[args.activation]))
     if args.init_from is not None:  # an ensemble brings its own network
         policy_kwargs = init_policy_kwargs(Path(args.init_from), policy_kwargs)
-    if args.finetune_kl_coef is None:
-        fx = (policy_kwargs or {}).get("features_extractor_class")
-        ensemble = fx is not None and fx.__name__ == "EnsembleFeatures"
-        args = dataclasses.replace(args, finetune_kl_coef=ENSEMBLE_KL_COEF if ensemble else 0.0)
+    if args.finetune_kl_coef is None:  # recorded resolved in args.json
+        kl = ENSEMBLE_KL_COEF if is_ensemble(policy_kwargs) else 0.0
+        args = dataclasses.replace(args, finetune_kl_coef=kl)
     from train.anchor import check_weight
 
     check_weight("finetune_kl_coef", args.finetune_kl_coef)
