@@ -241,6 +241,15 @@ def _heldout_shares(rows: list, sel: dict, heldout: dict, env_id: str) -> str:
     return " / ".join(f"{100 * s[f'share_within_{x:g}x']:.0f} %" for x in RATIOS)
 
 
+def _run_set(directory: Path):
+    """Each run of a set directory of ``<set>__sN.{args,selection,summary}.json``, sorted by file name: (set name,
+    seed as written, its ``train.select`` record, its ``args.json`` record). A set name may hold a dot (kl0.1)."""
+    for sel_file in sorted(directory.glob("*__s*.selection.json")):
+        name, seed = sel_file.name[:-len(".selection.json")].rsplit("__s", 1)
+        args = json.loads((directory / f"{name}__s{seed}.args.json").read_text())
+        yield name, seed, json.loads(sel_file.read_text()), args
+
+
 def runs_table(directories: list, heldout: dict, results: dict) -> str:
     """One row per run of each ``directories`` set (:data:`RL_RUN_DIRS`): the teacher's guard (plans replaced /
     targets dropped), the mean cost of DAgger's round-0 teacher rollouts and the range of its student rounds, the
@@ -251,10 +260,7 @@ def runs_table(directories: list, heldout: dict, results: dict) -> str:
            "| selected | held-out mean / median | held-out within 1.2× / 1.5× ILQG "
            "| paper targets, noise-free ÷ ILQG's v* | decisions/s |", "|---|---|---|---|---|---|---|---|---|---|"]
     for directory in map(Path, directories):
-        for sel_file in sorted(directory.glob("*__s*.selection.json")):
-            name, seed = sel_file.name[:-len(".selection.json")].rsplit("__s", 1)  # a name may hold a dot (kl0.1)
-            sel = json.loads(sel_file.read_text())
-            args = json.loads((directory / f"{name}__s{seed}.args.json").read_text())
+        for name, seed, sel, args in _run_set(directory):
             summary = json.loads((directory / f"{name}__s{seed}.summary.json").read_text())
             env_id = args["args"]["env_id"]
             chosen = next(c for c in sel["candidates"] if c["file"] == sel["selected"])
@@ -296,12 +302,10 @@ def kl_table(directories: list) -> str:
     candidates' held-out means and the largest last − selected. Runs from an imitation are left out."""
     runs, starts = {}, {}
     for directory in map(Path, directories):
-        for sel_file in sorted(directory.glob("*__s*.selection.json")):
-            stem = sel_file.name[:-len(".selection.json")]
-            args = json.loads((directory / f"{stem}.args.json").read_text())["args"]
+        for _, _, sel, record in _run_set(directory):
+            args = record["args"]
             if not from_agent_file(args.get("init_from")):
                 continue
-            sel = json.loads(sel_file.read_text())
             rows = sel["candidates"]
             chosen = next(c for c in rows if c["file"] == sel["selected"])
             start = Path(args["init_from"]).stem
@@ -312,7 +316,7 @@ def kl_table(directories: list) -> str:
     betas = sorted({b for _, _, b in runs})
     out = ["| start (its held-out mean) | PPO seed | " + " | ".join(f"β = {b:g}" for b in betas) + " |",
            "|---|---|" + "---|" * len(betas)]
-    for start, seed in sorted({(s, n) for s, n, _ in runs}, key=lambda k: (k[0], k[1])):
+    for start, seed in sorted({(s, n) for s, n, _ in runs}):
         cells = []
         for b in betas:
             r = runs.get((start, seed, b))
