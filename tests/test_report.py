@@ -147,17 +147,28 @@ def test_recipe_table_reads_the_selection_and_the_recipe_of_each_run(tmp_path):
 
 
 def test_heldout_table_rows_from_train_heldout_records():
-    """heldout_table: one row per agent of train.heldout's output, named by the file's stem, with ILQG's misses,
-    the shares as percentages, the median and worst ratio and the worst target."""
+    """heldout_table: one row per agent of train.heldout's output, named by the file's stem, with the episodes'
+    seed, ILQG's misses, the shares as percentages, the median and worst ratio, the worst target and the mean cost
+    over ILQG's without the missed targets; a test set adds its shares and mean ratio per agent, "-" where it has
+    no record of the agent."""
     from wam_ofc_gym.report_rl import heldout_table
 
-    rec = {"agent": "agents/guided_wam4_s9.zip", "held_out": "50 targets x 3 noisy trials", "ilqg_missed": [23],
-           "share_within_1.2x": 0.612, "share_within_1.5x": 0.837, "median_ratio": 1.1049, "worst_ratio": 3.7591,
-           "worst_target_m": [0.5847, -0.1564, 0.3459]}
+    rec = {"agent": "agents/guided_wam4_s9.zip", "held_out": "50 targets x 3 noisy trials", "seed": 123,
+           "ilqg_missed": [1], "share_within_1.2x": 0.612, "share_within_1.5x": 0.837, "median_ratio": 1.1049,
+           "worst_ratio": 3.7591, "worst_target_m": [0.5847, -0.1564, 0.3459],
+           # target 1 is ILQG's miss: left out, so the mean ratio is (110 + 130) / (100 + 100), not 1240 / 300
+           "agent_costs": [[100.0, 120.0], [1000.0, 1000.0], [130.0, 130.0]],
+           "ilqg_costs": [[100.0, 100.0], [100.0, 100.0], [100.0, 100.0]]}
     rows = heldout_table({"targets_m": [], "agents": [rec]}).splitlines()
     assert len(rows) == 3 and rows[0].startswith("| agent | held-out episodes | ILQG misses |")
-    assert rows[2] == ("| `guided_wam4_s9` | 50 targets x 3 noisy trials | 1 | 61 % | 84 % | 1.10 | 3.76 "
-                       "(0.585, -0.156, 0.346) |"), rows[2]
+    assert rows[2] == ("| `guided_wam4_s9` | 50 targets x 3 noisy trials, seed 123 | 1 | 61 % | 84 % | 1.10 | 3.76 "
+                       "(0.585, -0.156, 0.346) | 1.200 |"), rows[2]
+    test = {**rec, "seed": 456, "ilqg_missed": [], "share_within_1.2x": 0.5, "share_within_1.5x": 0.75}
+    other = {**rec, "agent": "agents/ppo_wam4_s9.zip"}
+    rows = heldout_table({"targets_m": [], "agents": [rec, other]}, {"agents": [test]}).splitlines()
+    assert rows[0].endswith("| test targets (seed 456): within 1.2× / 1.5× | mean ÷ ILQG's |"), rows[0]
+    assert rows[1].count("---") == 10 and rows[2].endswith("| 1.200 | 50 % / 75 % | 4.133 |"), rows[2]
+    assert rows[3].endswith("| 1.200 | - | - |"), rows[3]
 
 
 def test_runs_table_scores_each_run_against_ilqg_on_the_same_episodes(tmp_path):

@@ -319,8 +319,8 @@ def update_readme(readme: str | Path, results: str | Path, bench: str | Path, ch
         par_res = json.loads(par.read_text())
         why = _parallel_why_from_files(Path(results), par, Path(bench).with_name(OVERHEAD_BENCH))
         blocks["parallel"] = lambda results, bench: parallel_table(results, par_res, why)
-    from .report_rl import (RL_ABLATION_RESULTS, RL_HELDOUT, RL_KL_DIRS, RL_RECIPE_DIR, RL_RESULTS, RL_RUN_DIRS,
-                            agents_table, heldout_table, kl_table, load_agent_records, recipe_table, rl_table,
+    from .report_rl import (RL_ABLATION_RESULTS, RL_HELDOUT, RL_HELDOUT_TEST, RL_KL_DIRS, RL_RECIPE_DIR, RL_RESULTS,
+                            RL_RUN_DIRS, agents_table, heldout_table, kl_table, load_agent_records, recipe_table, rl_table,
                             runs_table)
 
     for name, rel in (("rl", RL_RESULTS), ("rl_ablation", RL_ABLATION_RESULTS)):
@@ -336,7 +336,9 @@ def update_readme(readme: str | Path, results: str | Path, bench: str | Path, ch
     heldout = Path(results).parent / RL_HELDOUT
     if heldout.exists():
         h = json.loads(heldout.read_text())
-        blocks["rl_heldout"] = lambda results, bench: heldout_table(h)
+        test = Path(results).parent / RL_HELDOUT_TEST
+        h_test = json.loads(test.read_text()) if test.exists() else None
+        blocks["rl_heldout"] = lambda results, bench: heldout_table(h, h_test)
         runs = [Path(results).parent / d for d in RL_RUN_DIRS]
         rl = Path(results).parent / RL_RESULTS
         if rl.exists() and all(d.is_dir() for d in runs):

@@ -8,6 +8,8 @@
   recipes (:data:`RL_RECIPE_DIR`; :func:`recipe_table`);
 * ``reference/rl/heldout.json``: ``python -m train.heldout agents/*.zip --out reference/rl/heldout.json``
   (each shipped agent against ILQG on the selection's held-out targets; :data:`RL_HELDOUT`, :func:`heldout_table`);
+* ``reference/rl/heldout_test.json``: the same with ``--seed 456 --out reference/rl/heldout_test.json``, on targets
+  never used to select a checkpoint or a run (:data:`RL_HELDOUT_TEST`, the test columns of :func:`heldout_table`);
 * ``reference/rl/ensft/``, ``reference/rl/ensftkl/``: ``train.select`` outputs and ``args.json`` of the ensembles'
   PPO fine-tuning by KL weight (:data:`RL_KL_DIRS`; :func:`kl_table`);
 * ``agents/<name>.train.json``: written by ``python -m train.ship`` beside each shipped agent (how it was
@@ -23,8 +25,8 @@ import numpy as np
 
 from .rl_agents import checkpoint_decisions, from_agent_file
 
-__all__ = ["RL_ABLATION_RESULTS", "RL_HELDOUT", "RL_KL_DIRS", "RL_RECIPE_DIR", "RL_RESULTS", "agents_table",
-           "heldout_table", "kl_table", "load_agent_records", "recipe_table", "rl_table"]
+__all__ = ["RL_ABLATION_RESULTS", "RL_HELDOUT", "RL_HELDOUT_TEST", "RL_KL_DIRS", "RL_RECIPE_DIR", "RL_RESULTS",
+           "agents_table", "heldout_table", "kl_table", "load_agent_records", "recipe_table", "rl_table"]
 
 #: The reproduction run with the shipped agents, looked up beside ``results.json``.
 RL_RESULTS = Path("rl") / "results.json"
@@ -34,6 +36,8 @@ RL_ABLATION_RESULTS = Path("rl") / "finetune_ablation" / "results.json"
 RL_RECIPE_DIR = Path("rl") / "recipe_ablation"
 #: Each shipped agent against ILQG over the held-out targets (``train.heldout``; README block ``rl_heldout``).
 RL_HELDOUT = Path("rl") / "heldout.json"
+#: The same on other targets (``train.heldout --seed 456``), never used to select a checkpoint or a run.
+RL_HELDOUT_TEST = Path("rl") / "heldout_test.json"
 
 _ARM = {"wam4": "4-DoF (`WamReach4-v0`)", "wam7": "7-DoF (`WamReach7-v0`)", "wam7pose": "7-DoF pose"}
 _BASELINES = ("ilqg", "ilqg_mpc", "min_jerk_a", "min_jerk_b", "min_jerk_c", "min_jerk_d")
@@ -166,18 +170,40 @@ def recipe_table(directory: str | Path) -> str:
     return "\n".join(out)
 
 
-def heldout_table(data: dict) -> str:
+def _mean_ratio(record: dict) -> float:
+    """A ``train.heldout`` record's mean cost over ILQG's on the same episodes, over the targets ILQG reaches."""
+    agent, ilqg = np.asarray(record["agent_costs"], float), np.asarray(record["ilqg_costs"], float)
+    keep = np.setdiff1d(np.arange(len(agent)), record["ilqg_missed"])
+    return float(agent[keep].mean() / ilqg[keep].mean())
+
+
+def heldout_table(data: dict, test: dict | None = None) -> str:
     """One row per agent of ``train.heldout``'s output (``{"targets_m", "agents": [record, ...]}``): the held-out
-    episodes, the targets ILQG itself misses (left out of the rest), the share of the other targets whose mean
-    cost is within 1.2x and 1.5x ILQG's (at 500 Hz, same trials), and the median and worst per-target ratios
-    with the worst target (m)."""
-    out = ["| agent | held-out episodes | ILQG misses | targets within 1.2× ILQG | within 1.5× | median ratio "
-           "| worst ratio (target, m) |", "|---|---|---|---|---|---|---|"]
+    episodes and their seed, the targets ILQG itself misses (left out of the rest), the share of the other targets
+    whose mean cost is within 1.2x and 1.5x ILQG's (at 500 Hz, same trials), the median and worst per-target
+    ratios with the worst target (m) and the agent's mean cost over ILQG's. ``test``: the same output on other
+    targets (another ``--seed``, never used for selection), whose shares and mean ratio per agent (matched by
+    file) are added; "-" for an agent it does not score."""
+    head = ("| agent | held-out episodes | ILQG misses | targets within 1.2× ILQG | within 1.5× | median ratio "
+            "| worst ratio (target, m) | mean ÷ ILQG's |")
+    rule = "|---|---|---|---|---|---|---|---|"
+    tests = {}
+    if test is not None:
+        tests = {r["agent"]: r for r in test["agents"]}
+        seeds = sorted({r["seed"] for r in test["agents"]})
+        head += f" test targets (seed {', '.join(map(str, seeds))}): within 1.2× / 1.5× | mean ÷ ILQG's |"
+        rule += "---|---|"
+    out = [head, rule]
     for r in data["agents"]:
         worst = ", ".join(f"{v:.3f}" for v in r["worst_target_m"])
-        out.append(f"| `{Path(r['agent']).stem}` | {r['held_out']} | {len(r['ilqg_missed'])} "
-                   f"| {100 * r['share_within_1.2x']:.0f} % | {100 * r['share_within_1.5x']:.0f} % "
-                   f"| {r['median_ratio']:.2f} | {r['worst_ratio']:.2f} ({worst}) |")
+        row = (f"| `{Path(r['agent']).stem}` | {r['held_out']}, seed {r['seed']} | {len(r['ilqg_missed'])} "
+               f"| {100 * r['share_within_1.2x']:.0f} % | {100 * r['share_within_1.5x']:.0f} % "
+               f"| {r['median_ratio']:.2f} | {r['worst_ratio']:.2f} ({worst}) | {_mean_ratio(r):.3f} |")
+        if test is not None:
+            t = tests.get(r["agent"])
+            row += (" - | - |" if t is None else f" {100 * t['share_within_1.2x']:.0f} % / "
+                    f"{100 * t['share_within_1.5x']:.0f} % | {_mean_ratio(t):.3f} |")
+        out.append(row)
     return "\n".join(out)
 
 
@@ -220,7 +246,7 @@ RL_RUN_DIRS = (Path("rl") / "wam7_guard", Path("rl") / "wam7_box", Path("rl") / 
                Path("rl") / "deep4", Path("rl") / "ens4", Path("rl") / "ens7", Path("rl") / "wam7_members",
                Path("rl") / "ens4b", Path("rl") / "scratch_tf",
                Path("rl") / "scratch_bc", Path("rl") / "scratch_bcan", Path("rl") / "ensft",
-               Path("rl") / "scratch_1pass", Path("rl") / "ensftkl")
+               Path("rl") / "scratch_1pass", Path("rl") / "ensftkl", Path("rl") / "ensft2")
 
 _ENV_TASK = {"WamReach4-v0": "wam4", "WamReach7-v0": "wam7"}
 
