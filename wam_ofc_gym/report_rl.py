@@ -246,7 +246,8 @@ RL_RUN_DIRS = (Path("rl") / "wam7_guard", Path("rl") / "wam7_box", Path("rl") / 
                Path("rl") / "deep4", Path("rl") / "ens4", Path("rl") / "ens7", Path("rl") / "wam7_members",
                Path("rl") / "ens4b", Path("rl") / "scratch_tf",
                Path("rl") / "scratch_bc", Path("rl") / "scratch_bcan", Path("rl") / "ensft",
-               Path("rl") / "scratch_1pass", Path("rl") / "ensftkl", Path("rl") / "ensft2")
+               Path("rl") / "scratch_1pass", Path("rl") / "ensftkl", Path("rl") / "ensft2",
+               Path("rl") / "scratch_noshape")
 
 _ENV_TASK = {"WamReach4-v0": "wam4", "WamReach7-v0": "wam7"}
 
