@@ -320,8 +320,8 @@ def update_readme(readme: str | Path, results: str | Path, bench: str | Path, ch
         why = _parallel_why_from_files(Path(results), par, Path(bench).with_name(OVERHEAD_BENCH))
         blocks["parallel"] = lambda results, bench: parallel_table(results, par_res, why)
     from .report_rl import (RL_ABLATION_RESULTS, RL_HELDOUT, RL_HELDOUT_TEST, RL_KL_DIRS, RL_RECIPE_DIR, RL_RESULTS,
-                            RL_RUN_DIRS, agents_table, heldout_table, kl_table, load_agent_records, recipe_table, rl_table,
-                            runs_table)
+                            RL_RUN_DIRS, agents_table, heldout_table, kl_table, load_agent_records, recipe_table,
+                            rl_table, runs_table)
 
     for name, rel in (("rl", RL_RESULTS), ("rl_ablation", RL_ABLATION_RESULTS)):
         rl = Path(results).parent / rel
