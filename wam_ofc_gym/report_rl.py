@@ -170,10 +170,23 @@ def recipe_table(directory: str | Path) -> str:
     return "\n".join(out)
 
 
+def _reached(record: dict) -> np.ndarray:
+    """(n_targets,) bool: the targets of a ``train.heldout`` record that ILQG reaches (not in ``ilqg_missed``)."""
+    reached = np.ones(len(record["ilqg_costs"]), dtype=bool)
+    reached[record["ilqg_missed"]] = False
+    return reached
+
+
+def _shares(summary: dict) -> str:
+    """``"a % / b %"``: the shares within each of :data:`RATIOS` of a :func:`ratio_summary` (or ``train.heldout``
+    record)."""
+    return " / ".join(f"{100 * summary[f'share_within_{x:g}x']:.0f} %" for x in RATIOS)
+
+
 def _mean_ratio(record: dict) -> float:
     """A ``train.heldout`` record's mean cost over ILQG's on the same episodes, over the targets ILQG reaches."""
     agent, ilqg = np.asarray(record["agent_costs"], float), np.asarray(record["ilqg_costs"], float)
-    keep = np.setdiff1d(np.arange(len(agent)), record["ilqg_missed"])
+    keep = _reached(record)
     return float(agent[keep].mean() / ilqg[keep].mean())
 
 
@@ -201,8 +214,7 @@ def heldout_table(data: dict, test: dict | None = None) -> str:
                f"| {r['median_ratio']:.2f} | {r['worst_ratio']:.2f} ({worst}) | {_mean_ratio(r):.3f} |")
         if test is not None:
             t = tests.get(r["agent"])
-            row += (" - | - |" if t is None else f" {100 * t['share_within_1.2x']:.0f} % / "
-                    f"{100 * t['share_within_1.5x']:.0f} % | {_mean_ratio(t):.3f} |")
+            row += " - | - |" if t is None else f" {_shares(t)} | {_mean_ratio(t):.3f} |"
         out.append(row)
     return "\n".join(out)
 
@@ -262,10 +274,8 @@ def _heldout_shares(rows: list, sel: dict, heldout: dict, env_id: str) -> str:
     if rec is None:
         return "-"
     ilqg = np.asarray(rec["ilqg_costs"], dtype=float)
-    reached = np.ones(len(ilqg), dtype=bool)
-    reached[rec["ilqg_missed"]] = False
-    s = ratio_summary(np.asarray(rows, dtype=float).reshape(ilqg.shape), ilqg, np.asarray(heldout["targets_m"]), reached)
-    return " / ".join(f"{100 * s[f'share_within_{x:g}x']:.0f} %" for x in RATIOS)
+    targets = np.asarray(heldout["targets_m"])
+    return _shares(ratio_summary(np.asarray(rows, dtype=float).reshape(ilqg.shape), ilqg, targets, _reached(rec)))
 
 
 def _run_set(directory: Path):
@@ -358,7 +368,7 @@ def kl_table(directories: list) -> str:
         new, old = (np.array([runs[(s, n, x)][:2] for s, n in pairs]) for x in (b, 0.0))
         what = "pair" if len(pairs) == 1 else "pairs"
         lines.append(f"β = {b:g} against β = 0 over the {len(pairs)} (start, PPO seed) {what} that ran both: "
-                     f"selected {new[:, 0].mean():.1f} against {old[:, 0].mean():.1f}, last {new[:, 1].mean():.1f} against "
-                     f"{old[:, 1].mean():.1f}, largest last − selected {(new[:, 1] - new[:, 0]).max():.1f} against "
+                     f"selected {new[:, 0].mean():.1f} against {old[:, 0].mean():.1f}, "
+                     f"last {new[:, 1].mean():.1f} against {old[:, 1].mean():.1f}, largest last − selected {(new[:, 1] - new[:, 0]).max():.1f} against "
                      f"{(old[:, 1] - old[:, 0]).max():.1f}.")
     return "\n".join(out + ([""] + lines if lines else []))
