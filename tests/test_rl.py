@@ -508,6 +508,32 @@ def test_ppo_time_features_reach_the_policy_and_the_safe_loader(tmp_path):
     np.testing.assert_array_equal(loaded.model.predict(obs, deterministic=True)[0], model.predict(obs, deterministic=True)[0])
 
 
+def test_ppo_trains_without_shaping_by_default_and_takes_the_flag(tmp_path):
+    """train.ppo's default --shaping is "none" (not hyperparams.yml's "position", which train.guided keeps): the
+    saved spec and the training reward carry no potential; --shaping position restores it; an unknown value is a
+    ValueError naming the argument and the allowed values."""
+    from train.ppo import main
+
+    common = ["--total-timesteps", "0", "--n-envs", "2", "--no-progress-bar", "--no-time-features"]
+    assert load_hyperparams(TrainArgs.hyperparams, "WamReach4-v0", "ppo")["env"]["shaping"] == "position"
+    _, run, _ = main(common + ["--run-dir", str(tmp_path / "default")])
+    assert SB3Policy.load(run / "agent.zip").spec.shaping == "none"
+    assert json.loads((run / "args.json").read_text())["env"]["shaping"] == "none"
+    spec = SB3Policy.load(run / "agent.zip").spec
+    _, run, _ = main(common + ["--run-dir", str(tmp_path / "position"), "--shaping", "position"])
+    shaped = SB3Policy.load(run / "agent.zip").spec
+    assert shaped.shaping == "position"
+    for s, has_bonus in ((spec, False), (shaped, True)):  # the training reward of each spec
+        env = s.make_env(scale_reward=True, target="center")
+        env.reset(seed=0)
+        _, _, _, _, info = env.step(np.ones(4))  # the box's edge: the arm moves, so the potential changes
+        assert ("reward_shaping" in info) == has_bonus
+        if has_bonus:
+            assert info["reward_shaping"] != 0.0
+    with pytest.raises(ValueError, match="shaping must be one of"):
+        main(common + ["--run-dir", str(tmp_path / "bad"), "--shaping", "velocity"])
+
+
 def test_sobol_target_set_fills_the_box_better_than_independent_draws():
     """target_set: seeded (same rng seed, same targets), inside RANDOM_TARGET_BOX, "uniform" is exactly
     random_positions, and for 64 targets the Sobol set leaves the box's points nearer to a target than independent

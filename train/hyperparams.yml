@@ -34,7 +34,8 @@ ppo-defaults: &ppo-defaults
     <<: *env-defaults
     n_envs: 8
     torque_limit: 15.0        # N m about g(q); ILQG's 4-DoF plans stay within 11 N m of g(q)
-    shaping: position         # potential -w_p|r(q) - r_tar|^2 (learning only; exact with gamma = 1)
+    shaping: position         # potential -w_p|r(q) - r_tar|^2 (learning only; exact with gamma = 1); train/guided.py's
+                              # fine-tuning; train/ppo.py from scratch defaults to --shaping none
   algo:
     learning_rate: 0.0003
     n_steps: 1024             # per env: 8 x 1024 = 102 episodes of 80 decisions per update

@@ -3,7 +3,8 @@
     python -m train.ppo --env-id WamReach4-v0 --seed 1 --exp-name ppo
 
 Same set-up as ``train/sac.py`` (goal-conditioned training over random targets, evaluation on the paper's
-targets with the raw cost); hyperparameters from the ``ppo`` entry of ``train/hyperparams.yml``.
+targets with the raw cost); hyperparameters from the ``ppo`` entry of ``train/hyperparams.yml``, with the
+overrides below (no shaping, time-to-go features, the bounds penalty, an annealed learning rate).
 """
 
 from __future__ import annotations
@@ -18,6 +19,12 @@ from train.common import TrainArgs, load_hyperparams, parse_args, ppo_policy_kwa
 class Args(TrainArgs):
     """PPO on a WAM reaching env (unset values come from train/hyperparams.yml)."""
 
+    shaping: str | None = "none"
+    """potential-based shaping for learning: "none" (default), "position", "terminal" or "ramp". Default "none" and
+    not hyperparams.yml's "position" (which train/guided.py's fine-tuning keeps): on WamReach4-v0 seeds 1-3 it
+    lowered the held-out mean of PPO from scratch for every seed (reference/rl/scratch_noshape against
+    rl/scratch_1pass); the shipped ppo_wam4_sN are those runs'; --shaping position: the recipe before; None from
+    Python: hyperparams.yml's"""
     n_steps: int | None = None
     """decisions per env between updates (the rollout is n_steps x n_envs)"""
     batch_size: int | None = None
