@@ -534,6 +534,26 @@ def test_ppo_trains_without_shaping_by_default_and_takes_the_flag(tmp_path):
         main(common + ["--run-dir", str(tmp_path / "bad"), "--shaping", "velocity"])
 
 
+def test_shaping_anneal_sets_the_weight_at_each_rollout_and_checks_its_arguments(tmp_path):
+    """--shaping-anneal F: at each rollout's start the training env's shaping weight is max(0, 1 - t / (F T)), t
+    the decisions so far of T; outside [0, 1], or above 0 without a shaping, it is a ValueError naming the argument,
+    before any run directory is made."""
+    from train.ppo import main
+
+    common = ["--n-envs", "2", "--n-steps", "512", "--batch-size", "512", "--total-timesteps", "4096",
+              "--no-progress-bar", "--no-time-features", "--checkpoint-freq", "0", "--eval-freq", "100000"]
+    for bad, match in ((["--shaping", "position", "--shaping-anneal", "1.5"], r"shaping_anneal must be in \[0, 1\]"),
+                       (["--shaping-anneal", "0.5"], "needs a shaping to anneal")):
+        with pytest.raises(ValueError, match=match):
+            main(common + bad + ["--run-dir", str(tmp_path)])
+    assert list(tmp_path.iterdir()) == []
+    for frac, last in ((0.5, 0.0), (1.0, 0.25)):  # rollouts of 1024 decisions start at 0, 1024, 2048 and 3072
+        model, run, _ = main(common + ["--shaping", "position", "--shaping-anneal", str(frac),
+                                       "--run-dir", str(tmp_path / str(frac))])
+        assert model.get_env().shaping_weight == pytest.approx(last)
+        assert json.loads((run / "args.json").read_text())["args"]["shaping_anneal"] == frac
+
+
 def test_sobol_target_set_fills_the_box_better_than_independent_draws():
     """target_set: seeded (same rng seed, same targets), inside RANDOM_TARGET_BOX, "uniform" is exactly
     random_positions, and for 64 targets the Sobol set leaves the box's points nearer to a target than independent

@@ -102,3 +102,48 @@ def test_rl_stack_matches_dummy_vec_env_of_wrapped_envs(spec_kw):
     assert episodes == 2 * n  # horizon 60 / frame_skip 10: two episodes per arm in 15 steps
     ours.close()
     ref.close()
+
+
+def test_shaping_weight_is_kept_per_episode_and_matches_dummy_vec_env():
+    """A shaping weight set mid-episode applies from each arm's next episode on, the same in the native stack and
+    in DummyVecEnv (through env_method); weight 0 gives the unshaped stack's rewards bit for bit; a weight outside
+    [0, 1] is a ValueError naming it."""
+    from wam_ofc_gym.sb3_vec import make_rl_vec_env
+    from wam_ofc_gym.wrappers import RLEnvSpec
+
+    n, kw = 2, {"frame_skip": 10, "algo": "ppo", "env_kwargs": {"target": "random", "horizon": 60},
+                "gravity_compensated": True, "torque_limit": 15.0, "reward_scale": 1e-3}
+    spec, plain = RLEnvSpec("WamReach4-v0", shaping="position", **kw), RLEnvSpec("WamReach4-v0", shaping="none", **kw)
+    ours, full, unshaped = make_rl_vec_env(spec, n), make_rl_vec_env(spec, n), make_rl_vec_env(plain, n)
+    ref = DummyVecEnv([lambda: spec.make_env(monitor=True, scale_reward=True) for _ in range(n)])
+    for env in (ours, full, unshaped, ref):
+        env.seed(7)
+        env.reset()
+    rng = np.random.default_rng(1)
+    for t in range(18):  # three episodes of 6 decisions per arm
+        if t == 3:  # mid-way through the first episodes: they keep weight 1, the second ones get 0.5
+            ours.set_shaping_weight(0.5)
+            ref.env_method("set_shaping_weight", 0.5)
+        if t == 9:  # the third episodes (from decision 12 on) get 0
+            ours.set_shaping_weight(0.0)
+            ref.env_method("set_shaping_weight", 0.0)
+        a = rng.uniform(-1.0, 1.0, size=(n, 4)).astype(np.float32)
+        _, r1, _, i1 = ours.step(a)
+        _, r2, _, i2 = ref.step(a)
+        _, r0, _, _ = unshaped.step(a)
+        _, _, _, i3 = full.step(a)  # weight 1 throughout; the same states (shaping does not move the arm)
+        same_value(r1, r2, f"step {t} rewards")
+        w = (1.0, 0.5, 0.0)[t // 6]
+        for k in range(n):
+            same_value(i1[k]["reward_shaping"], i2[k]["reward_shaping"], f"step {t} env {k} shaping")
+            assert i3[k]["reward_shaping"] != 0.0
+            same_value(i1[k]["reward_shaping"], w * i3[k]["reward_shaping"], f"step {t} env {k} weighted")
+        if w == 0.0:
+            same_value(r1, r0, f"step {t} rewards with weight 0 and without shaping")
+    with pytest.raises(ValueError, match=r"shaping weight must be in \[0, 1\], got 1.5"):
+        ours.set_shaping_weight(1.5)
+    with pytest.raises(ValueError, match=r"shaping weight must be in \[0, 1\], got nan"):
+        ref.env_method("set_shaping_weight", float("nan"), indices=0)
+    assert ours.shaping_weight == 0.0  # unchanged by the refused values
+    for env in (ours, full, unshaped, ref):
+        env.close()

@@ -59,6 +59,10 @@ class TrainArgs:
     one per joint (--torque-limit 10 25 10 25 1.5 1.5 0.1); unset: hyperparams.yml's"""
     shaping: str | None = None
     """potential-based shaping for learning: "none", "position", "terminal" or "ramp" (exact for gamma = 1)"""
+    shaping_anneal: float = 0.0
+    """fraction in [0, 1] of --total-timesteps over which the shaping's weight falls linearly from 1 to 0 (each
+    episode keeps the weight it starts with, so it still telescopes; :class:`ShapingAnneal`): the potential's
+    early guidance, and the unshaped cost after it; 0: the full shaping throughout"""
     n_envs: int | None = None
     """number of vectorised training envs"""
     trial_noise: bool | None = None
@@ -225,8 +229,45 @@ def make_eval_env(spec: RLEnvSpec, targets=PAPER_TARGETS):
     return DummyVecEnv(thunks)
 
 
-def callbacks(args: TrainArgs, spec: RLEnvSpec, run: Path, n_envs: int):
-    """EvalCallback (paper targets, raw cost), CheckpointCallback and a wall-clock limit."""
+def check_shaping_anneal(args: TrainArgs, shaping: str) -> None:
+    """``--shaping-anneal`` must be in [0, 1], and above 0 only with a shaping to anneal."""
+    f = args.shaping_anneal
+    if not (0.0 <= f <= 1.0):  # also rejects NaN
+        raise ValueError(f"shaping_anneal must be in [0, 1], got {f!r}")
+    if f > 0 and shaping == "none":
+        raise ValueError("shaping_anneal > 0 needs a shaping to anneal (--shaping position, terminal or ramp), "
+                         "got shaping 'none'")
+
+
+def shaping_anneal_callback(fraction: float, total: int):
+    """An SB3 callback that, at each rollout's start, sets the training env's shaping weight to
+    max(0, 1 - decisions / (fraction * total)) (``set_shaping_weight`` of :class:`~wam_ofc_gym.sb3_vec.Sb3RLVecEnv`
+    or, through ``env_method``, of each arm's :class:`~wam_ofc_gym.wrappers.PotentialShaping`)."""
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    class ShapingAnneal(BaseCallback):
+        """The shaping's weight, linear from 1 at the start to 0 at ``fraction`` of ``total`` decisions."""
+
+        def weight(self) -> float:
+            return max(0.0, 1.0 - self.num_timesteps / (fraction * total))
+
+        def _on_rollout_start(self) -> None:
+            env, w = self.training_env, self.weight()
+            if hasattr(env, "set_shaping_weight"):
+                env.set_shaping_weight(w)
+            else:
+                env.env_method("set_shaping_weight", w)
+            self.logger.record("train/shaping_weight", w)
+
+        def _on_step(self) -> bool:
+            return True
+
+    return ShapingAnneal()
+
+
+def callbacks(args: TrainArgs, spec: RLEnvSpec, run: Path, n_envs: int, total: int = 0):
+    """EvalCallback (paper targets, raw cost), CheckpointCallback, a wall-clock limit and, with
+    ``--shaping-anneal`` > 0, the shaping's schedule over ``total`` decisions."""
     from stable_baselines3.common.callbacks import BaseCallback, CheckpointCallback, EvalCallback
 
     class WallClockLimit(BaseCallback):
@@ -250,6 +291,8 @@ def callbacks(args: TrainArgs, spec: RLEnvSpec, run: Path, n_envs: int):
     ]
     if args.checkpoint_freq > 0:
         cbs.append(CheckpointCallback(max(args.checkpoint_freq // n_envs, 1), str(run / "checkpoints"), name_prefix="agent"))
+    if args.shaping_anneal > 0:
+        cbs.append(shaping_anneal_callback(args.shaping_anneal, total))
     return cbs
 
 
@@ -278,6 +321,7 @@ def train(args: TrainArgs, algo: str, algo_cls, algo_kwargs_override: dict | Non
     """
     hp = load_hyperparams(args.hyperparams, args.env_id, algo)
     env_cfg = resolve(args, hp)
+    check_shaping_anneal(args, str(env_cfg.get("shaping", "none")))  # before the run directory is made
     algo_kwargs = {**hp.get("algo", {}), **(algo_kwargs_override or {})}
     seed_everything(args.seed, args.torch_threads)
     name = "__".join(filter(None, [args.env_id, args.exp_name or algo, str(args.seed)]))
@@ -311,7 +355,8 @@ def train(args: TrainArgs, algo: str, algo_cls, algo_kwargs_override: dict | Non
         (run / "pretrain.json").write_text(json.dumps(pre, indent=1) + "\n")  # also for a run stopped later
     t0 = time.time()
     if env_cfg["total_timesteps"] > 0:
-        model.learn(env_cfg["total_timesteps"], callback=callbacks(args, spec, run, n_envs), progress_bar=args.progress_bar)
+        model.learn(env_cfg["total_timesteps"], callback=callbacks(args, spec, run, n_envs, env_cfg["total_timesteps"]),
+                    progress_bar=args.progress_bar)
     wall = max(time.time() - t0, 1e-9)
     model.save(run / "agent.zip")
     summary = {

@@ -151,6 +151,15 @@ class Sb3RLVecEnv(Sb3VecEnv):
         self._t_start = time.time()
         self._rewards = [[] for _ in range(self.num_envs)]
         self._phi = np.zeros(self.num_envs)
+        self.shaping_weight = 1.0
+        self._w = np.ones(self.num_envs)  # each episode's weight on the shaping, fixed at its start
+
+    def set_shaping_weight(self, weight: float) -> None:
+        """Weight in [0, 1] on the potential difference for episodes that start from now on (as
+        :meth:`~wam_ofc_gym.wrappers.PotentialShaping.set_shaping_weight`)."""
+        from .wrappers import check_shaping_weight
+
+        self.shaping_weight = check_shaping_weight(weight)
 
     def _potential(self, i: int) -> float:
         """PotentialShaping.potential of arm i."""
@@ -163,6 +172,7 @@ class Sb3RLVecEnv(Sb3VecEnv):
             self._rewards[i] = []
             if self._shaping is not None:
                 self._phi[i] = self._potential(i)
+                self._w[i] = self.shaping_weight
 
     def reset(self):
         obs = super().reset()
@@ -198,6 +208,7 @@ class Sb3RLVecEnv(Sb3VecEnv):
             if self._shaping is not None:  # PotentialShaping
                 phi = 0.0 if term[i] else self._potential(i)
                 bonus = phi - self._phi[i].item()
+                bonus = self._w[i].item() * bonus  # 1.0 * x is x bit for bit
                 self._phi[i] = phi
                 info["reward_shaping"] = bonus
                 r = r + bonus

@@ -165,6 +165,14 @@ def shaping_potential(env, terms: str) -> float:
     return -float(value)
 
 
+def check_shaping_weight(weight) -> float:
+    """``weight`` as a float if it is a finite number in [0, 1]; otherwise a ValueError naming it."""
+    w = float(weight)
+    if not (0.0 <= w <= 1.0):  # also rejects NaN
+        raise ValueError(f"shaping weight must be in [0, 1], got {weight!r}")
+    return w
+
+
 class PotentialShaping(gym.Wrapper):
     """Potential-based shaping for learning: reward += Phi(s') - Phi(s), in the env's cost units.
 
@@ -172,7 +180,9 @@ class PotentialShaping(gym.Wrapper):
     eq. 3 (:meth:`~wam_ofc_gym.cost.ReachCost.terminal_terms`) evaluated at the current state, and Phi = 0
     once the episode has terminated. Summed over an episode the added rewards telescope to -Phi(s_0): a
     constant of the start state and target, so the undiscounted optimum is unchanged. ``info`` gains
-    ``reward_shaping`` (the added amount); the raw reward terms in ``info`` are untouched.
+    ``reward_shaping`` (the added amount); the raw reward terms in ``info`` are untouched. A weight w in [0, 1]
+    (:meth:`set_shaping_weight`, default 1) scales the added amount; each episode keeps the weight it started
+    with, so it still telescopes, to -w Phi(s_0) (a schedule that anneals the shaping away, train/common.py).
 
     Args:
         env: a (wrapped) :class:`~wam_ofc_gym.envs.reach.WamReachEnv`.
@@ -186,6 +196,12 @@ class PotentialShaping(gym.Wrapper):
             raise ValueError(f"shaping terms must be one of {list(SHAPING[1:])}, got {terms!r}")
         self.terms = terms
         self._phi = 0.0
+        self.shaping_weight = 1.0
+        self._w = 1.0
+
+    def set_shaping_weight(self, weight: float) -> None:
+        """Weight in [0, 1] on the potential difference, for episodes that start from the next reset on."""
+        self.shaping_weight = check_shaping_weight(weight)
 
     def potential(self) -> float:
         """Phi of the env's current state (<= 0, cost units)."""
@@ -194,12 +210,14 @@ class PotentialShaping(gym.Wrapper):
     def reset(self, **kwargs):
         obs, info = self.env.reset(**kwargs)
         self._phi = self.potential()
+        self._w = self.shaping_weight
         return obs, info
 
     def step(self, action):
         obs, reward, terminated, truncated, info = self.env.step(action)
         phi = 0.0 if terminated else self.potential()
         bonus = phi - self._phi
+        bonus = self._w * bonus  # 1.0 * x is x bit for bit
         self._phi = phi
         info["reward_shaping"] = bonus
         return obs, reward + bonus, terminated, truncated, info
