@@ -247,19 +247,20 @@ def ratio_summary(agent, ilqg, targets, reached=None) -> dict:
 #: Runs scored beside ILQG on the held-out episodes (README block ``rl_runs``): the 7-DoF arm's runs with the
 #: teacher's guard (``wam7_guard``: the +-25 N m box on every joint; ``wam7_box``: a per-joint box, ``--torque-limit``;
 #: ``wam7_norm``: ``--bc-normalize``), PPO from scratch (``scratch``: the observation alone; ``scratch_tf``: with the
-#: time-to-go features; ``scratch_bc``: and the bounds penalty; ``scratch_bcan``: and the learning rate annealed to 0,
-#: today's recipe), the deeper 4-DoF imitations (``deep4``), second imitations of
+#: time-to-go features; ``scratch_bc``: and the bounds penalty; ``scratch_bcan``: and the learning rate annealed to 0),
+#: the deeper 4-DoF imitations (``deep4``), second imitations of
 #: a teacher and their ensembles (``ens4``, ``ens4b``: seed 3's; ``ens7``; ``wam7_members``: today's 7-DoF defaults),
 #: the shipped ensembles fine-tuned by PPO (``ensft``) and ``scratch_bcan``'s recipe with one actor pass per
-#: minibatch (``scratch_1pass``, the shipped ppo_wam4_sN) and the ensembles fine-tuned with a KL penalty toward
-#: their start (``ensftkl``), each set a directory of
-#: ``<set>__sN.{args,selection,summary}.json``.
+#: minibatch (``scratch_1pass``), the ensembles fine-tuned with a KL penalty toward their start (``ensftkl``) and a
+#: second stage of it (``ensft2``), and ``scratch_1pass``'s recipe without the shaping (``scratch_noshape``, today's
+#: default, the shipped ppo_wam4_sN) or with it annealed to 0 over the first 30 % (``scratch_anneal``), each set a
+#: directory of ``<set>__sN.{args,selection,summary}.json``.
 RL_RUN_DIRS = (Path("rl") / "wam7_guard", Path("rl") / "wam7_box", Path("rl") / "wam7_norm", Path("rl") / "scratch",
                Path("rl") / "deep4", Path("rl") / "ens4", Path("rl") / "ens7", Path("rl") / "wam7_members",
                Path("rl") / "ens4b", Path("rl") / "scratch_tf",
                Path("rl") / "scratch_bc", Path("rl") / "scratch_bcan", Path("rl") / "ensft",
                Path("rl") / "scratch_1pass", Path("rl") / "ensftkl", Path("rl") / "ensft2",
-               Path("rl") / "scratch_noshape")
+               Path("rl") / "scratch_noshape", Path("rl") / "scratch_anneal")
 
 _ENV_TASK = {"WamReach4-v0": "wam4", "WamReach7-v0": "wam7"}
 
