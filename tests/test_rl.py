@@ -517,9 +517,9 @@ def test_ppo_trains_without_shaping_by_default_and_takes_the_flag(tmp_path):
     common = ["--total-timesteps", "0", "--n-envs", "2", "--no-progress-bar", "--no-time-features"]
     assert load_hyperparams(TrainArgs.hyperparams, "WamReach4-v0", "ppo")["env"]["shaping"] == "position"
     _, run, _ = main(common + ["--run-dir", str(tmp_path / "default")])
-    assert SB3Policy.load(run / "agent.zip").spec.shaping == "none"
-    assert json.loads((run / "args.json").read_text())["env"]["shaping"] == "none"
     spec = SB3Policy.load(run / "agent.zip").spec
+    assert spec.shaping == "none"
+    assert json.loads((run / "args.json").read_text())["env"]["shaping"] == "none"
     _, run, _ = main(common + ["--run-dir", str(tmp_path / "position"), "--shaping", "position"])
     shaped = SB3Policy.load(run / "agent.zip").spec
     assert shaped.shaping == "position"

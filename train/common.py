@@ -25,7 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
-from wam_ofc_gym.wrappers import DIR_SIDECAR, RLEnvSpec, check_torque_limit
+from wam_ofc_gym.wrappers import DIR_SIDECAR, RLEnvSpec, check_torque_limit, check_unit_interval
 
 HYPERPARAMS = Path(__file__).resolve().parent / "hyperparams.yml"
 
@@ -231,10 +231,7 @@ def make_eval_env(spec: RLEnvSpec, targets=PAPER_TARGETS):
 
 def check_shaping_anneal(args: TrainArgs, shaping: str) -> None:
     """``--shaping-anneal`` must be in [0, 1], and above 0 only with a shaping to anneal."""
-    f = args.shaping_anneal
-    if not (0.0 <= f <= 1.0):  # also rejects NaN
-        raise ValueError(f"shaping_anneal must be in [0, 1], got {f!r}")
-    if f > 0 and shaping == "none":
+    if check_unit_interval("shaping_anneal", args.shaping_anneal) > 0 and shaping == "none":
         raise ValueError("shaping_anneal > 0 needs a shaping to anneal (--shaping position, terminal or ramp), "
                          "got shaping 'none'")
 
@@ -265,7 +262,7 @@ def shaping_anneal_callback(fraction: float, total: int):
     return ShapingAnneal()
 
 
-def callbacks(args: TrainArgs, spec: RLEnvSpec, run: Path, n_envs: int, total: int = 0):
+def callbacks(args: TrainArgs, spec: RLEnvSpec, run: Path, n_envs: int, total: int):
     """EvalCallback (paper targets, raw cost), CheckpointCallback, a wall-clock limit and, with
     ``--shaping-anneal`` > 0, the shaping's schedule over ``total`` decisions."""
     from stable_baselines3.common.callbacks import BaseCallback, CheckpointCallback, EvalCallback

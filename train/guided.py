@@ -58,6 +58,7 @@ import numpy as np
 
 from train.common import TrainArgs, parse_args, ppo_policy_kwargs, train
 from train.teacher import REPLAN_RATIO, Teacher, action_label, teacher_where  # noqa: F401 (re-exported)
+from wam_ofc_gym.wrappers import check_unit_interval
 
 
 @dataclass
@@ -488,8 +489,7 @@ def main(argv: list[str] | None = None, args: Args | None = None):
 
     if args.target_design not in TARGET_DESIGNS:
         raise ValueError(f"target_design must be one of {list(TARGET_DESIGNS)}, got {args.target_design!r}")
-    if not (0.0 <= args.finetune_gae_lambda <= 1.0):
-        raise ValueError(f"finetune_gae_lambda must be in [0, 1], got {args.finetune_gae_lambda!r}")
+    check_unit_interval("finetune_gae_lambda", args.finetune_gae_lambda)
     if args.hard_targets < 0 or args.hard_candidates < max(1, args.hard_targets):
         raise ValueError(f"hard_targets must be >= 0 and hard_candidates >= max(1, hard_targets), got "
                          f"{args.hard_targets!r} and {args.hard_candidates!r}")

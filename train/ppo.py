@@ -13,6 +13,7 @@ import math
 from dataclasses import dataclass
 
 from train.common import TrainArgs, load_hyperparams, parse_args, ppo_policy_kwargs, train
+from wam_ofc_gym.wrappers import check_unit_interval
 
 
 @dataclass
@@ -62,8 +63,8 @@ def main(argv: list[str] | None = None, args: Args | None = None):
 
     args = parse_args(Args, argv) if args is None else args
     # ALGO LOGIC: PPO's settings are in hyperparams.yml's "algo" entry and these overrides
-    if args.gae_lambda is not None and not (0.0 <= args.gae_lambda <= 1.0):
-        raise ValueError(f"gae_lambda must be in [0, 1], got {args.gae_lambda!r}")
+    if args.gae_lambda is not None:
+        check_unit_interval("gae_lambda", args.gae_lambda)
     if args.learning_rate is not None and not (math.isfinite(args.learning_rate) and args.learning_rate > 0):
         raise ValueError(f"learning_rate must be a finite number > 0, got {args.learning_rate!r}")
     if args.lr_final is not None and not (math.isfinite(args.lr_final) and args.lr_final >= 0):

@@ -157,9 +157,9 @@ class Sb3RLVecEnv(Sb3VecEnv):
     def set_shaping_weight(self, weight: float) -> None:
         """Weight in [0, 1] on the potential difference for episodes that start from now on (as
         :meth:`~wam_ofc_gym.wrappers.PotentialShaping.set_shaping_weight`)."""
-        from .wrappers import check_shaping_weight
+        from .wrappers import check_unit_interval
 
-        self.shaping_weight = check_shaping_weight(weight)
+        self.shaping_weight = check_unit_interval("shaping weight", weight)
 
     def _potential(self, i: int) -> float:
         """PotentialShaping.potential of arm i."""

@@ -165,12 +165,12 @@ def shaping_potential(env, terms: str) -> float:
     return -float(value)
 
 
-def check_shaping_weight(weight) -> float:
-    """``weight`` as a float if it is a finite number in [0, 1]; otherwise a ValueError naming it."""
-    w = float(weight)
-    if not (0.0 <= w <= 1.0):  # also rejects NaN
-        raise ValueError(f"shaping weight must be in [0, 1], got {weight!r}")
-    return w
+def check_unit_interval(name: str, value) -> float:
+    """``value`` as a float if it is a number in [0, 1] (a weight, a fraction, GAE's lambda); otherwise a ValueError
+    naming ``name`` and the range."""
+    if not (0.0 <= float(value) <= 1.0):  # also rejects NaN
+        raise ValueError(f"{name} must be in [0, 1], got {value!r}")
+    return float(value)
 
 
 class PotentialShaping(gym.Wrapper):
@@ -201,7 +201,7 @@ class PotentialShaping(gym.Wrapper):
 
     def set_shaping_weight(self, weight: float) -> None:
         """Weight in [0, 1] on the potential difference, for episodes that start from the next reset on."""
-        self.shaping_weight = check_shaping_weight(weight)
+        self.shaping_weight = check_unit_interval("shaping weight", weight)
 
     def potential(self) -> float:
         """Phi of the env's current state (<= 0, cost units)."""
