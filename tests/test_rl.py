@@ -158,7 +158,7 @@ def test_ppo_smoke(tmp_path):
     assert m["total_cost"] == pytest.approx(info["total_cost"], rel=1e-6)
 
 
-@pytest.mark.parametrize("terms", ["position", "terminal", "ramp"])
+@pytest.mark.parametrize("terms", ["position", "terminal", "ramp", "hold"])
 def test_potential_shaping_telescopes_to_a_constant(terms):
     """Shaped return = raw return - Phi(s_0) exactly, for any actions: the optimum is unchanged (gamma = 1).
     The ramp's Phi(s_0) is 0 (phase 0), so its shaped return is the raw return, while its steps' bonuses are not 0."""
@@ -171,6 +171,9 @@ def test_potential_shaping_telescopes_to_a_constant(terms):
         expect = -50000.0 * float(np.sum((u.cost.ee_pos(u.data.qpos) - info["target_pos"]) ** 2))
         if terms == "terminal":
             expect -= 5000.0 * float(u.data.qvel @ u.data.qvel)
+        if terms == "hold":  # minus w_e dt K |g(q0)|^2, the energy of holding the start to the end (eq. 3)
+            g = u.gravity_compensation()
+            expect -= u.cost.weights.w_e * u.cost.dt * u.horizon * float(g @ g)
         if terms == "ramp":
             assert phi0 == 0.0 and expect < -1000.0
         else:
@@ -195,6 +198,28 @@ def test_potential_shaping_telescopes_to_a_constant(terms):
         returns.append((raw, shaped))
     assert returns[0][0] != returns[1][0]
     assert returns[0][0] - returns[1][0] == pytest.approx(returns[0][1] - returns[1][1], rel=1e-9)
+
+
+def test_hold_energy_to_go_is_the_energy_of_holding_the_posture_at_rest():
+    """With zero agent torque about g(q) the arm stays at rest at q0, and the episode's energy term of eq. 3 is
+    hold_energy_to_go at the start, to rounding; halfway it is the energy still to come, and 0 at the end."""
+    from wam_ofc_gym.wrappers import hold_energy_to_go
+
+    env = make_rl_env("WamReach4-v0", frame_skip=10, gravity_compensated=True, shaping="hold", target="left")
+    obs, info = env.reset(seed=3)
+    u = env.unwrapped
+    h0 = hold_energy_to_go(u)
+    assert h0 > 50.0  # the 4-DoF start posture is dear to hold
+    done, energy, half = False, 0.0, None
+    while not done:
+        obs, r, done, _, step = env.step(np.zeros(4, np.float32))
+        energy -= step["reward_energy"]
+        if u.step_index == u.horizon // 2:
+            half = (hold_energy_to_go(u), h0 - energy)
+    assert float(np.abs(u.data.qvel).max()) < 1e-12
+    assert step["energy_sq"] == pytest.approx(h0, rel=1e-12)
+    assert half[0] == pytest.approx(half[1], rel=1e-9) and half[0] == pytest.approx(h0 / 2, rel=1e-9)
+    assert hold_energy_to_go(u) == 0.0 and env.potential() < 0.0  # Phi's position part stays (the arm never moved)
 
 
 def test_torque_limit_box_and_errors():

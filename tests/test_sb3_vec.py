@@ -63,6 +63,7 @@ def test_adapter_refuses_a_single_env():
     {"gravity_compensated": True, "torque_limit": 15.0, "shaping": "position", "reward_scale": 1e-3},
     {"gravity_compensated": False, "torque_limit": None, "shaping": "terminal", "reward_scale": 0.5},
     {"gravity_compensated": True, "torque_limit": 15.0, "shaping": "ramp", "reward_scale": 1e-3},
+    {"gravity_compensated": True, "torque_limit": 15.0, "shaping": "hold", "reward_scale": 1e-3},
     {"gravity_compensated": True, "torque_limit": [15.0, 9.0, 3.0, 1.5], "shaping": "position", "reward_scale": 1e-3},
 ])
 def test_rl_stack_matches_dummy_vec_env_of_wrapped_envs(spec_kw):

@@ -58,7 +58,7 @@ class TrainArgs:
     """the agent's torque box, +-N m (relative to g(q) when gravity-compensated): one number for every joint or
     one per joint (--torque-limit 10 25 10 25 1.5 1.5 0.1); unset: hyperparams.yml's"""
     shaping: str | None = None
-    """potential-based shaping for learning: "none", "position", "terminal" or "ramp" (exact for gamma = 1)"""
+    """potential-based shaping for learning: "none", "position", "terminal", "ramp" or "hold" (exact for gamma = 1)"""
     shaping_anneal: float = 0.0
     """fraction in [0, 1] of --total-timesteps over which the shaping's weight falls linearly from 1 to 0 (each
     episode keeps the weight it starts with, so it still telescopes; :class:`ShapingAnneal`): the potential's
@@ -232,7 +232,7 @@ def make_eval_env(spec: RLEnvSpec, targets=PAPER_TARGETS):
 def check_shaping_anneal(args: TrainArgs, shaping: str) -> None:
     """``--shaping-anneal`` must be in [0, 1], and above 0 only with a shaping to anneal."""
     if check_unit_interval("shaping_anneal", args.shaping_anneal) > 0 and shaping == "none":
-        raise ValueError("shaping_anneal > 0 needs a shaping to anneal (--shaping position, terminal or ramp), "
+        raise ValueError("shaping_anneal > 0 needs a shaping to anneal (--shaping position, terminal, ramp or hold), "
                          "got shaping 'none'")
 
 

@@ -21,7 +21,7 @@ class Args(TrainArgs):
     """PPO on a WAM reaching env (unset values come from train/hyperparams.yml)."""
 
     shaping: str | None = "none"
-    """potential-based shaping for learning: "none" (default), "position", "terminal" or "ramp". Default "none" and
+    """potential-based shaping for learning: "none" (default), "position", "terminal", "ramp" or "hold". Default "none" and
     not hyperparams.yml's "position" (which train/guided.py's fine-tuning keeps): on WamReach4-v0 seeds 1-3 it
     lowered the held-out mean of PPO from scratch for every seed (reference/rl/scratch_noshape against
     rl/scratch_1pass); the shipped ppo_wam4_sN are those runs'; --shaping position: the recipe before; None from

@@ -13,6 +13,7 @@ the same seeds, the numbers of SB3's ``DummyVecEnv`` over single envs (``tests/t
 
 from __future__ import annotations
 
+import mujoco
 import numpy as np
 from stable_baselines3.common.vec_env import VecEnv
 
@@ -126,7 +127,6 @@ class Sb3RLVecEnv(Sb3VecEnv):
     def __init__(self, venv, spec, *, scale_reward: bool = True, monitor: bool = True):
         import time
 
-        import mujoco
         from gymnasium import spaces
         from gymnasium.wrappers.utils import rescale_box
 
@@ -145,6 +145,8 @@ class Sb3RLVecEnv(Sb3VecEnv):
         self._gravity = bool(spec.gravity_compensated)
         self._scratch = [mujoco.MjData(e.model) for e in venv.envs] if self._gravity else None
         self._shaping = spec.shaping if scale_reward and spec.shaping != "none" else None
+        self._shape_scratch = ([mujoco.MjData(e.model) for e in venv.envs] if self._shaping == "hold"
+                               else [None] * self.num_envs)  # g(q) of shaping "hold"
         self._scale = float(spec.reward_scale) if scale_reward else None
         self._monitor = monitor
         self._clock = time.time
@@ -165,7 +167,7 @@ class Sb3RLVecEnv(Sb3VecEnv):
         """PotentialShaping.potential of arm i."""
         from .wrappers import shaping_potential
 
-        return shaping_potential(self.venv.envs[i], self._shaping)
+        return shaping_potential(self.venv.envs[i], self._shaping, self._shape_scratch[i])
 
     def _started(self, arms) -> None:
         for i in arms:

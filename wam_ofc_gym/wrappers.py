@@ -19,7 +19,9 @@ change the units the agent works in:
   turns the terminal-only accuracy cost into a dense signal. Like the scaling it sits outside ``Monitor``.
   ``"ramp"`` weights the position potential by phase^:data:`RAMP_POWER` (k/K of the horizon), so Phi(s_0) = 0
   and the shaped return *is* the raw return; the dense signal then grows towards the end of the reach, where
-  the paper's optimum moves, instead of paying for an early approach.
+  the paper's optimum moves, instead of paying for an early approach. ``"hold"`` adds to the position
+  potential minus the energy of holding the current posture against gravity to the end
+  (:func:`hold_energy_to_go`), so that an early approach to a posture that is dear to hold is not paid for.
 * :class:`ScaleReward` multiplies the reward by a constant for learning only (the cost of doing nothing is
   ~2.7e4, of a good reach a few hundred). It sits *outside* SB3's ``Monitor``, so the episode returns that
   ``Monitor``/``EvalCallback`` report are the raw -(cost).
@@ -57,9 +59,10 @@ SPEC_VERSION = 2
 READABLE_VERSIONS = (1, 2)
 
 #: Allowed values of ``shaping``: no shaping, the position (and orientation) terms of eq. 3 as potential,
-#: the whole terminal cost of eq. 3 (adds the terminal speed term), or the position terms weighted by
-#: phase^RAMP_POWER (:func:`shaping_potential`).
-SHAPING = ("none", "position", "terminal", "ramp")
+#: the whole terminal cost of eq. 3 (adds the terminal speed term), the position terms weighted by
+#: phase^RAMP_POWER, or the position terms plus the energy of holding the current posture to the end
+#: (:func:`shaping_potential`).
+SHAPING = ("none", "position", "terminal", "ramp", "hold")
 
 #: The exponent of the phase weight of ``shaping="ramp"``: Phi(s) = -(k/K)^RAMP_POWER (position terms of eq. 3).
 RAMP_POWER = 2
@@ -149,12 +152,24 @@ class TorqueLimit(gym.ActionWrapper):
         return np.clip(np.asarray(action, dtype=np.float64), self._low, self._high)
 
 
-def shaping_potential(env, terms: str) -> float:
+def hold_energy_to_go(env, scratch: mujoco.MjData | None = None) -> float:
+    """Eq. 3's energy term for holding the raw env's current posture q at rest to the end of the episode:
+    w_e dt (K - k) |g(q)|^2 (cost units, >= 0; k the env's step index of K 2 ms steps, g(q) N m).
+
+    ``scratch``: a ``MjData`` of the env's model for g(q) (overwritten; a new one if ``None``)."""
+    g = gravity_compensation(env.model, env.data.qpos, scratch)
+    return float(env.cost.weights.w_e * env.cost.dt * (env.horizon - env.step_index) * np.dot(g, g))
+
+
+def shaping_potential(env, terms: str, scratch: mujoco.MjData | None = None) -> float:
     """The shaping potential Phi of a raw WAM reaching env's current state (<= 0, cost units).
 
     ``terms``: ``"position"``: -(position [+ orientation] terms of eq. 3's terminal cost,
     :meth:`~wam_ofc_gym.cost.ReachCost.terminal_terms`); ``"terminal"``: also minus its speed term; ``"ramp"``: the
-    ``"position"`` potential times (k/K)^:data:`RAMP_POWER`, k the env's step index (2 ms steps) of K.
+    ``"position"`` potential times (k/K)^:data:`RAMP_POWER`, k the env's step index (2 ms steps) of K; ``"hold"``:
+    the ``"position"`` potential minus :func:`hold_energy_to_go` (0 at k = K), so that a posture that costs
+    more to hold against gravity is worth less the more time is left. ``scratch``: a ``MjData`` for g(q)
+    (``"hold"`` only; a new one if ``None``).
     """
     t = env.cost.terminal_terms(env.state())
     value = t["position"] + t["orientation"]
@@ -162,6 +177,8 @@ def shaping_potential(env, terms: str) -> float:
         value += t["velocity"]
     elif terms == "ramp":
         value *= (env.step_index / env.horizon) ** RAMP_POWER
+    elif terms == "hold":
+        value += hold_energy_to_go(env, scratch)
     return -float(value)
 
 
@@ -187,7 +204,8 @@ class PotentialShaping(gym.Wrapper):
     Args:
         env: a (wrapped) :class:`~wam_ofc_gym.envs.reach.WamReachEnv`.
         terms: ``"position"`` (position, and orientation for the pose task), ``"terminal"`` (also the
-            terminal speed term) or ``"ramp"`` (the position terms weighted by phase^:data:`RAMP_POWER`).
+            terminal speed term), ``"ramp"`` (the position terms weighted by phase^:data:`RAMP_POWER`) or
+            ``"hold"`` (the position terms plus :func:`hold_energy_to_go`).
     """
 
     def __init__(self, env: gym.Env, terms: str = "position"):
@@ -195,6 +213,7 @@ class PotentialShaping(gym.Wrapper):
         if terms not in SHAPING[1:]:
             raise ValueError(f"shaping terms must be one of {list(SHAPING[1:])}, got {terms!r}")
         self.terms = terms
+        self._scratch = mujoco.MjData(env.unwrapped.model) if terms == "hold" else None
         self._phi = 0.0
         self.shaping_weight = 1.0
         self._w = 1.0
@@ -205,7 +224,7 @@ class PotentialShaping(gym.Wrapper):
 
     def potential(self) -> float:
         """Phi of the env's current state (<= 0, cost units)."""
-        return shaping_potential(self.env.unwrapped, self.terms)
+        return shaping_potential(self.env.unwrapped, self.terms, self._scratch)
 
     def reset(self, **kwargs):
         obs, info = self.env.reset(**kwargs)
