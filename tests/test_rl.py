@@ -222,6 +222,34 @@ def test_hold_energy_to_go_is_the_energy_of_holding_the_posture_at_rest():
     assert hold_energy_to_go(u) == 0.0 and env.potential() < 0.0  # Phi's position part stays (the arm never moved)
 
 
+def test_energy_profile_of_a_held_arm_is_all_holding(capsys):
+    """train.energy_profile on a policy that only holds the arm (zero torque about g(q)): each part's energy is
+    its holding energy, they sum to the env's own energy term and to hold_energy_to_go at the start, and the
+    torque about g(q) is 0; a --bins outside 1-80 is refused by name."""
+    from train.energy_profile import energy_profile, main
+    from wam_ofc_gym.wrappers import hold_energy_to_go
+
+    class Hold:
+        def reset(self, obs, info=None):
+            pass
+
+        def act(self, obs):
+            return np.zeros(4, np.float32)
+
+    env = make_rl_env("WamReach4-v0", frame_skip=10, gravity_compensated=True, monitor=False)
+    env.reset(seed=0, options={"target": "right"})
+    h0 = hold_energy_to_go(env.unwrapped)
+    row = energy_profile(env, Hold(), "right", 4)
+    assert row["energy_total"] == pytest.approx(h0, rel=1e-4) and row["energy_sq_env"] == pytest.approx(h0, rel=1e-4)
+    assert row["energy_per_part"] == pytest.approx(row["hold_per_part"], abs=0.011)
+    assert row["energy_per_part"] == pytest.approx([h0 / 4] * 4, abs=0.011)
+    assert row["first_part_torque_about_g_nm"] == pytest.approx([0.0] * 4, abs=1e-9)
+    assert row["final_error_mm"] > 100.0  # it never reached
+    with pytest.raises(SystemExit):
+        main(["--bins", "0"])
+    assert "--bins must be in 1-80" in capsys.readouterr().err
+
+
 def test_torque_limit_box_and_errors():
     env = make_rl_env("WamReach4-v0", frame_skip=10, gravity_compensated=True, torque_limit=15.0, monitor=False)
     obs, info = env.reset(seed=0)
