@@ -203,7 +203,7 @@ def test_potential_shaping_telescopes_to_a_constant(terms):
 def test_hold_energy_to_go_is_the_energy_of_holding_the_posture_at_rest():
     """With zero agent torque about g(q) the arm stays at rest at q0, and the episode's energy term of eq. 3 is
     hold_energy_to_go at the start, to rounding; halfway it is the energy still to come, and 0 at the end."""
-    from wam_ofc_gym.wrappers import hold_energy_to_go
+    from wam_ofc_gym.shaping import hold_energy_to_go
 
     env = make_rl_env("WamReach4-v0", frame_skip=10, gravity_compensated=True, shaping="hold", target="left")
     obs, info = env.reset(seed=3)
@@ -227,7 +227,7 @@ def test_energy_profile_of_a_held_arm_is_all_holding(capsys):
     its holding energy, they sum to the env's own energy term and to hold_energy_to_go at the start, and the
     torque about g(q) is 0; a --bins outside 1-80 is refused by name."""
     from train.energy_profile import energy_profile, main
-    from wam_ofc_gym.wrappers import hold_energy_to_go
+    from wam_ofc_gym.shaping import hold_energy_to_go
 
     class Hold:
         def reset(self, obs, info=None):

@@ -239,7 +239,7 @@ def check_shaping_anneal(args: TrainArgs, shaping: str) -> None:
 def shaping_anneal_callback(fraction: float, total: int):
     """An SB3 callback that, at each rollout's start, sets the training env's shaping weight to
     max(0, 1 - decisions / (fraction * total)) (``set_shaping_weight`` of :class:`~wam_ofc_gym.sb3_vec.Sb3RLVecEnv`
-    or, through ``env_method``, of each arm's :class:`~wam_ofc_gym.wrappers.PotentialShaping`)."""
+    or, through ``env_method``, of each arm's :class:`~wam_ofc_gym.shaping.PotentialShaping`)."""
     from stable_baselines3.common.callbacks import BaseCallback
 
     class ShapingAnneal(BaseCallback):

@@ -158,14 +158,14 @@ class Sb3RLVecEnv(Sb3VecEnv):
 
     def set_shaping_weight(self, weight: float) -> None:
         """Weight in [0, 1] on the potential difference for episodes that start from now on (as
-        :meth:`~wam_ofc_gym.wrappers.PotentialShaping.set_shaping_weight`)."""
-        from .wrappers import check_unit_interval
+        :meth:`~wam_ofc_gym.shaping.PotentialShaping.set_shaping_weight`)."""
+        from .shaping import check_unit_interval
 
         self.shaping_weight = check_unit_interval("shaping weight", weight)
 
     def _potential(self, i: int) -> float:
         """PotentialShaping.potential of arm i."""
-        from .wrappers import shaping_potential
+        from .shaping import shaping_potential
 
         return shaping_potential(self.venv.envs[i], self._shaping, self._shape_scratch[i])
 
