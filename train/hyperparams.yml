@@ -8,7 +8,7 @@ defaults: &defaults
     gravity_compensated: true # agent torque relative to g(q) (the cost still counts the full torque)
     reward_scale: 0.001       # learning only; evaluation uses the raw cost
     torque_limit: null        # N m, the agent's box about g(q), one number or a list of one per joint; null: the actuators' ctrlrange
-    shaping: none             # potential-based shaping: none, position or terminal
+    shaping: none             # potential-based shaping: one of wam_ofc_gym.shaping.SHAPING
     n_envs: 2
 
 sac-defaults: &sac-defaults
