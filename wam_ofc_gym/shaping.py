@@ -29,8 +29,10 @@ def hold_energy_to_go(env, scratch: mujoco.MjData | None = None) -> float:
     w_e dt (K - k) |g(q)|^2 (cost units, >= 0; k the env's step index of K 2 ms steps, g(q) N m).
 
     ``scratch``: a ``MjData`` of the env's model for g(q) (overwritten; a new one if ``None``)."""
-    g = gravity_compensation(env.model, env.data.qpos, scratch)
-    return float(env.cost.weights.w_e * env.cost.dt * (env.horizon - env.step_index) * np.dot(g, g))
+    q = env.data.qpos
+    g = gravity_compensation(env.model, q, scratch)
+    per_step = env.cost.stage_values(0, q, np.zeros(env.model.nv), g)[0]  # eq. 3's energy term of one step at u = g(q)
+    return float((env.horizon - env.step_index) * per_step)
 
 
 def shaping_potential(env, terms: str, scratch: mujoco.MjData | None = None) -> float:
