@@ -254,14 +254,15 @@ def ratio_summary(agent, ilqg, targets, reached=None) -> dict:
 #: minibatch (``scratch_1pass``), the ensembles fine-tuned with a KL penalty toward their start (``ensftkl``) and a
 #: second stage of it (``ensft2``), and ``scratch_1pass``'s recipe without the shaping (``scratch_noshape``, today's
 #: default, the shipped ppo_wam4_sN) or with it annealed to 0 over the first 30 % (``scratch_anneal``), or with the
-#: position potential plus the energy of holding the posture to the end (``scratch_hold``), each set a directory of
-#: ``<set>__sN.{args,selection,summary}.json``.
+#: position potential plus the energy of holding the posture to the end (``scratch_hold``), or today's default with a
+#: +-12 N m box instead of 15 (``scratch_tl12``), each set a directory of ``<set>__sN.{args,selection,summary}.json``.
 RL_RUN_DIRS = (Path("rl") / "wam7_guard", Path("rl") / "wam7_box", Path("rl") / "wam7_norm", Path("rl") / "scratch",
                Path("rl") / "deep4", Path("rl") / "ens4", Path("rl") / "ens7", Path("rl") / "wam7_members",
                Path("rl") / "ens4b", Path("rl") / "scratch_tf",
                Path("rl") / "scratch_bc", Path("rl") / "scratch_bcan", Path("rl") / "ensft",
                Path("rl") / "scratch_1pass", Path("rl") / "ensftkl", Path("rl") / "ensft2",
-               Path("rl") / "scratch_noshape", Path("rl") / "scratch_anneal", Path("rl") / "scratch_hold")
+               Path("rl") / "scratch_noshape", Path("rl") / "scratch_anneal", Path("rl") / "scratch_hold",
+               Path("rl") / "scratch_tl12")
 
 _ENV_TASK = {"WamReach4-v0": "wam4", "WamReach7-v0": "wam7"}
 
