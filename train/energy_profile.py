@@ -38,12 +38,17 @@ def energy_profile(env, policy, target: str, bins: int) -> dict:
     q = np.asarray(tr.q, dtype=float)[: len(u)]
     scratch = mujoco.MjData(raw.model)
     g = np.array([gravity_compensation(raw.model, qk, scratch) for qk in q])
-    w = raw.cost.weights.w_e * raw.cost.dt * tr.frame_skip
+    rest = np.zeros(raw.model.nv)
+
+    def energy(torques):  # eq. 3's energy term of each decision: frame_skip plant steps at that torque
+        return np.array([tr.frame_skip * raw.cost.stage_values(0, qk, rest, uk)[0] for qk, uk in zip(q, torques)])
+
+    e_u, e_g = energy(u), energy(g)
     parts = np.array_split(np.arange(len(u)), bins)
-    return {"energy_total": round(float(w * np.sum(u * u)), 3),
+    return {"energy_total": round(float(np.sum(e_u)), 3),
             "energy_sq_env": round(float(tr.info["energy_sq"]), 3),
-            "energy_per_part": [round(float(w * np.sum(u[p] ** 2)), 2) for p in parts],
-            "hold_per_part": [round(float(w * np.sum(g[p] ** 2)), 2) for p in parts],
+            "energy_per_part": [round(float(np.sum(e_u[p])), 2) for p in parts],
+            "hold_per_part": [round(float(np.sum(e_g[p])), 2) for p in parts],
             "first_part_torque_about_g_nm": np.round((u - g)[parts[0]].mean(axis=0), 2).tolist(),
             "final_error_mm": round(1e3 * float(np.linalg.norm(tr.ee_pos[-1] - tr.reset_info["target_pos"])), 2)}
 
