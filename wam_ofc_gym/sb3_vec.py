@@ -143,10 +143,10 @@ class Sb3RLVecEnv(Sb3VecEnv):
         _, _, self._to_torque = rescale_box(box, np.full(nu, -1.0), np.full(nu, 1.0))  # as RescaleAction
         self.action_space = spaces.Box(-1.0, 1.0, (nu,), np.float32)
         self._gravity = bool(spec.gravity_compensated)
-        self._scratch = [mujoco.MjData(e.model) for e in venv.envs] if self._gravity else None
         self._shaping = spec.shaping if scale_reward and spec.shaping != "none" else None
-        self._shape_scratch = ([mujoco.MjData(e.model) for e in venv.envs] if self._shaping == "hold"
-                               else [None] * self.num_envs)  # g(q) of shaping "hold"
+        # one scratch MjData per arm for g(q): GravityCompensatedAction's and shaping "hold"'s (never at once)
+        self._scratch = ([mujoco.MjData(e.model) for e in venv.envs] if self._gravity or self._shaping == "hold"
+                         else [None] * self.num_envs)
         self._scale = float(spec.reward_scale) if scale_reward else None
         self._monitor = monitor
         self._clock = time.time
@@ -167,7 +167,7 @@ class Sb3RLVecEnv(Sb3VecEnv):
         """PotentialShaping.potential of arm i."""
         from .shaping import shaping_potential
 
-        return shaping_potential(self.venv.envs[i], self._shaping, self._shape_scratch[i])
+        return shaping_potential(self.venv.envs[i], self._shaping, self._scratch[i])
 
     def _started(self, arms) -> None:
         for i in arms:
