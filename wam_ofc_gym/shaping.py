@@ -4,6 +4,11 @@
 the episode has terminated, so an episode's shaped return is the raw return minus Phi(s_0) and, with an
 undiscounted learner (gamma = 1), the optimum of the paper's cost (eq. 3) is unchanged. The native vector env
 (:mod:`wam_ofc_gym.sb3_vec`) computes the same potentials through :func:`shaping_potential`.
+
+``"ramp"`` weights the position potential by phase^RAMP_POWER, so Phi(s_0) = 0 and the shaped return *is* the raw
+return; the dense signal then grows towards the end of the reach, where the paper's optimum moves, instead of
+paying for an early approach. ``"hold"`` also charges the energy of holding the current posture against gravity
+to the end (:func:`hold_energy_to_go`), so that an early approach to a posture that is dear to hold is not paid for.
 """
 
 from __future__ import annotations

@@ -17,12 +17,8 @@ change the units the agent works in:
   the episode. The shaped return of an episode is the raw return minus Phi(s_0), which no action can change,
   so with an undiscounted learner (gamma = 1) the optimal policy is exactly the one of the paper's cost (Ng,
   Harada & Russell 1999). It turns the terminal-only accuracy cost into a dense signal. Like the scaling it
-  sits outside ``Monitor``. ``"ramp"`` weights the position potential by phase^RAMP_POWER (k/K of the horizon), so
-  Phi(s_0) = 0 and the shaped return *is* the raw return; the dense signal then grows towards the end of the
-  reach, where the paper's optimum moves, instead of paying for an early approach. ``"hold"`` adds to the
-  position potential minus the energy of holding the current posture against gravity to the end
-  (:func:`~wam_ofc_gym.shaping.hold_energy_to_go`), so that an early approach to a posture that is dear to
-  hold is not paid for.
+  sits outside ``Monitor``. The other potentials (``"ramp"``, ``"hold"``) are described at
+  :func:`~wam_ofc_gym.shaping.shaping_potential`.
 * :class:`ScaleReward` multiplies the reward by a constant for learning only (the cost of doing nothing is
   ~2.7e4, of a good reach a few hundred). It sits *outside* SB3's ``Monitor``, so the episode returns that
   ``Monitor``/``EvalCallback`` report are the raw -(cost).
