@@ -484,7 +484,7 @@ def test_guided_rejects_a_gae_lambda_outside_0_1(tmp_path):
     directory or plan is made."""
     from train.guided import main
 
-    with pytest.raises(ValueError, match=r"finetune_gae_lambda must be in \[0, 1\], got 1.5"):
+    with pytest.raises(ValueError, match=r"finetune_gae_lambda must be a finite number in \[0, 1\], got 1.5"):
         main(["--finetune-gae-lambda", "1.5", "--run-dir", str(tmp_path)])
     assert list(tmp_path.iterdir()) == []
 
@@ -504,7 +504,7 @@ def test_ppo_rejects_a_gae_lambda_outside_0_1_and_passes_one_inside(tmp_path):
     from train.ppo import main
 
     for bad in ("1.5", "-0.1"):
-        with pytest.raises(ValueError, match=r"gae_lambda must be in \[0, 1\], got " + bad):
+        with pytest.raises(ValueError, match=r"gae_lambda must be a finite number in \[0, 1\], got " + bad):
             main(["--gae-lambda", bad, "--run-dir", str(tmp_path)])
     assert list(tmp_path.iterdir()) == []
     model, run, _ = main(["--gae-lambda", "1.0", "--total-timesteps", "0", "--n-envs", "2", "--run-dir", str(tmp_path),
@@ -595,7 +595,7 @@ def test_shaping_anneal_sets_the_weight_at_each_rollout_and_checks_its_arguments
 
     common = ["--n-envs", "2", "--n-steps", "512", "--batch-size", "512", "--total-timesteps", "4096",
               "--no-progress-bar", "--no-time-features", "--checkpoint-freq", "0", "--eval-freq", "100000"]
-    for bad, match in ((["--shaping", "position", "--shaping-anneal", "1.5"], r"shaping_anneal must be in \[0, 1\]"),
+    for bad, match in ((["--shaping", "position", "--shaping-anneal", "1.5"], r"shaping_anneal must be a finite number in \[0, 1\]"),
                        (["--shaping-anneal", "0.5"], "needs a shaping to anneal")):
         with pytest.raises(ValueError, match=match):
             main(common + bad + ["--run-dir", str(tmp_path)])

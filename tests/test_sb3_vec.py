@@ -141,9 +141,9 @@ def test_shaping_weight_is_kept_per_episode_and_matches_dummy_vec_env():
             same_value(i1[k]["reward_shaping"], w * i3[k]["reward_shaping"], f"step {t} env {k} weighted")
         if w == 0.0:
             same_value(r1, r0, f"step {t} rewards with weight 0 and without shaping")
-    with pytest.raises(ValueError, match=r"shaping weight must be in \[0, 1\], got 1.5"):
+    with pytest.raises(ValueError, match=r"shaping weight must be a finite number in \[0, 1\], got 1.5"):
         ours.set_shaping_weight(1.5)
-    with pytest.raises(ValueError, match=r"shaping weight must be in \[0, 1\], got nan"):
+    with pytest.raises(ValueError, match=r"shaping weight must be a finite number in \[0, 1\], got nan"):
         ref.env_method("set_shaping_weight", float("nan"), indices=0)
     assert ours.shaping_weight == 0.0  # unchanged by the refused values
     for env in (ours, full, unshaped, ref):

@@ -25,7 +25,8 @@ from pathlib import Path
 
 import numpy as np
 
-from wam_ofc_gym.wrappers import DIR_SIDECAR, RLEnvSpec, check_torque_limit, check_unit_interval
+from wam_ofc_gym.config import check_float
+from wam_ofc_gym.wrappers import DIR_SIDECAR, RLEnvSpec, check_torque_limit
 
 HYPERPARAMS = Path(__file__).resolve().parent / "hyperparams.yml"
 
@@ -231,7 +232,7 @@ def make_eval_env(spec: RLEnvSpec, targets=PAPER_TARGETS):
 
 def check_shaping_anneal(args: TrainArgs, shaping: str) -> None:
     """``--shaping-anneal`` must be in [0, 1], and above 0 only with a shaping to anneal."""
-    if check_unit_interval("shaping_anneal", args.shaping_anneal) > 0 and shaping == "none":
+    if check_float(args.shaping_anneal, "shaping_anneal", low=0.0, high=1.0) > 0 and shaping == "none":
         raise ValueError("shaping_anneal > 0 needs a shaping to anneal (--shaping position, terminal, ramp or hold), "
                          "got shaping 'none'")
 

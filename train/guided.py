@@ -58,7 +58,7 @@ import numpy as np
 
 from train.common import TrainArgs, parse_args, ppo_policy_kwargs, train
 from train.teacher import REPLAN_RATIO, Teacher, action_label, teacher_where  # noqa: F401 (re-exported)
-from wam_ofc_gym.wrappers import check_unit_interval
+from wam_ofc_gym.config import check_float
 
 
 @dataclass
@@ -489,7 +489,7 @@ def main(argv: list[str] | None = None, args: Args | None = None):
 
     if args.target_design not in TARGET_DESIGNS:
         raise ValueError(f"target_design must be one of {list(TARGET_DESIGNS)}, got {args.target_design!r}")
-    check_unit_interval("finetune_gae_lambda", args.finetune_gae_lambda)
+    check_float(args.finetune_gae_lambda, "finetune_gae_lambda", low=0.0, high=1.0)
     if args.hard_targets < 0 or args.hard_candidates < max(1, args.hard_targets):
         raise ValueError(f"hard_targets must be >= 0 and hard_candidates >= max(1, hard_targets), got "
                          f"{args.hard_targets!r} and {args.hard_candidates!r}")

@@ -13,7 +13,7 @@ import math
 from dataclasses import dataclass
 
 from train.common import TrainArgs, load_hyperparams, parse_args, ppo_policy_kwargs, train
-from wam_ofc_gym.wrappers import check_unit_interval
+from wam_ofc_gym.config import check_float
 
 
 @dataclass
@@ -64,7 +64,7 @@ def main(argv: list[str] | None = None, args: Args | None = None):
     args = parse_args(Args, argv) if args is None else args
     # ALGO LOGIC: PPO's settings are in hyperparams.yml's "algo" entry and these overrides
     if args.gae_lambda is not None:
-        check_unit_interval("gae_lambda", args.gae_lambda)
+        check_float(args.gae_lambda, "gae_lambda", low=0.0, high=1.0)
     if args.learning_rate is not None and not (math.isfinite(args.learning_rate) and args.learning_rate > 0):
         raise ValueError(f"learning_rate must be a finite number > 0, got {args.learning_rate!r}")
     if args.lr_final is not None and not (math.isfinite(args.lr_final) and args.lr_final >= 0):

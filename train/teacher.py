@@ -8,7 +8,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from wam_ofc_gym.wrappers import check_unit_interval, unscale_action
+from wam_ofc_gym.config import check_float
+from wam_ofc_gym.wrappers import unscale_action
 
 
 #: With ``refine``, a teacher plan costing more than this times the median plan is solved again directly on the
@@ -206,7 +207,7 @@ class Teacher:
         Afterwards ``episode_costs`` lists each episode's (target index, total cost): where the teacher's own
         reach fails (a plan the trial noise drives unstable, or one clipped by the agent's box).
         """
-        check_unit_interval("beta", beta)
+        check_float(beta, "beta", low=0.0, high=1.0)
         if augment < 0 or min(augment_std) < 0:
             raise ValueError(f"augment and augment_std must be >= 0, got {augment!r}, {augment_std!r}")
         obs_list, lab_list, episodes = [], [], []

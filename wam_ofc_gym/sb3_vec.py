@@ -159,9 +159,9 @@ class Sb3RLVecEnv(Sb3VecEnv):
     def set_shaping_weight(self, weight: float) -> None:
         """Weight in [0, 1] on the potential difference for episodes that start from now on (as
         :meth:`~wam_ofc_gym.shaping.PotentialShaping.set_shaping_weight`)."""
-        from .shaping import check_unit_interval
+        from .config import check_float
 
-        self.shaping_weight = check_unit_interval("shaping weight", weight)
+        self.shaping_weight = check_float(weight, "shaping weight", low=0.0, high=1.0)
 
     def _potential(self, i: int) -> float:
         """PotentialShaping.potential of arm i."""

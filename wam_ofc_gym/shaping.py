@@ -17,6 +17,7 @@ import gymnasium as gym
 import mujoco
 import numpy as np
 
+from .config import check_float
 from .model import gravity_compensation
 
 #: Allowed values of ``shaping``: no shaping, the position (and orientation) terms of eq. 3 as potential,
@@ -61,14 +62,6 @@ def shaping_potential(env, terms: str, scratch: mujoco.MjData | None = None) -> 
     return -float(value)
 
 
-def check_unit_interval(name: str, value) -> float:
-    """``value`` as a float if it is a number in [0, 1] (a weight, a fraction, GAE's lambda); otherwise a ValueError
-    naming ``name`` and the range."""
-    if not (0.0 <= float(value) <= 1.0):  # also rejects NaN
-        raise ValueError(f"{name} must be in [0, 1], got {value!r}")
-    return float(value)
-
-
 class PotentialShaping(gym.Wrapper):
     """Potential-based shaping for learning: reward += Phi(s') - Phi(s), in the env's cost units.
 
@@ -99,7 +92,7 @@ class PotentialShaping(gym.Wrapper):
 
     def set_shaping_weight(self, weight: float) -> None:
         """Weight in [0, 1] on the potential difference, for episodes that start from the next reset on."""
-        self.shaping_weight = check_unit_interval("shaping weight", weight)
+        self.shaping_weight = check_float(weight, "shaping weight", low=0.0, high=1.0)
 
     def potential(self) -> float:
         """Phi of the env's current state (<= 0, cost units)."""

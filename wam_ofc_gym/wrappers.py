@@ -49,7 +49,7 @@ from gymnasium.wrappers import RescaleAction
 from .fileio import atomic_write_text
 from .model import gravity_compensation
 from .shaping import (  # noqa: F401 (re-exported: the shaping lived in this module)
-    RAMP_POWER, SHAPING, PotentialShaping, check_unit_interval, hold_energy_to_go, shaping_potential)
+    RAMP_POWER, SHAPING, PotentialShaping, hold_energy_to_go, shaping_potential)
 
 #: Version of the sidecar format written by :meth:`RLEnvSpec.save`.
 SPEC_VERSION = 2
