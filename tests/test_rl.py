@@ -764,7 +764,7 @@ def test_teacher_guard_replaces_or_drops_plans_that_fail_in_execution():
 def test_bc_scale_is_each_joints_label_std_with_a_floor():
     """--bc-normalize's per-joint scale: the std of each joint's labels, and BC_SCALE_FLOOR for a joint whose labels
     hardly vary (so its weight 1 / s^2 stays bounded)."""
-    from train.guided import BC_SCALE_FLOOR, bc_scale
+    from train.imitation import BC_SCALE_FLOOR, bc_scale
 
     rng = np.random.default_rng(0)
     labels = np.column_stack([rng.normal(0, 0.3, 20000), rng.normal(0.5, 0.05, 20000), np.full(20000, 0.2)])

@@ -50,13 +50,14 @@ from __future__ import annotations
 import dataclasses
 import json
 import time
-from collections import deque
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from train.common import TrainArgs, parse_args, ppo_policy_kwargs, train
+from train.imitation import bc_scale, fit, fit_critic, mean_action
+from train.init_from import init_policy_kwargs, is_ensemble, pretrain_from
 from train.teacher import REPLAN_RATIO, Teacher, action_label, teacher_where  # noqa: F401 (re-exported)
 from wam_ofc_gym.config import check_float
 
@@ -122,8 +123,8 @@ class Args(TrainArgs):
     first round about 500 passes, on eight rounds' data about 60)"""
     bc_normalize: bool | None = None
     """weigh each joint's squared imitation error by 1 / s_j^2, s_j the std of the teacher's round-0 labels of joint
-    j (agent units, at least :data:`BC_SCALE_FLOOR`), so that the light joints' small torques are fitted as
-    closely, relative to their range, as the heavy ones'; unset: the env's entry of :data:`ENV_DEFAULTS`"""
+    j (agent units, at least :data:`train.imitation.BC_SCALE_FLOOR`), so that the light joints' small torques are
+    fitted as closely, relative to their range, as the heavy ones'; unset: the env's entry of :data:`ENV_DEFAULTS`"""
     bc_lr: float = 1e-3
     """Adam learning rate at the start of each round's imitation fit, annealed to 0 over --bc-steps (cosine)"""
     time_features: bool = True
@@ -185,10 +186,6 @@ ENV_DEFAULTS = {"WamReach4-v0": {"total_timesteps": 1200000, "augment": 0, "bc_n
 #: (``reference/rl/finetune_ablation/``), so β = 0 stays the default there.
 ENSEMBLE_KL_COEF = 0.1
 
-#: Smallest per-joint label scale of ``--bc-normalize`` (agent units): a joint whose labels hardly vary is not
-#: fitted more closely than 1 % of its box.
-BC_SCALE_FLOOR = 0.01
-
 
 def resolve_env_defaults(args: Args) -> Args:
     """``args`` with its unset ``total_timesteps`` / ``augment`` taken from :data:`ENV_DEFAULTS` (an env without
@@ -204,58 +201,12 @@ def resolve_env_defaults(args: Args) -> Args:
 #: ``--activation`` -> the ``torch.nn`` class of the hidden layers (both load with ``SB3Policy.load``'s safe loader).
 ACTIVATIONS = {"relu": "ReLU", "tanh": "Tanh"}
 
-def _fit(params, loss_fn, n: int, steps: int, batch: int, lr: float, seed: int, cosine: bool = False) -> float:
-    """Adam on ``loss_fn(index tensor)``: ``steps`` minibatches of ``batch`` from shuffled passes over ``n``
-    samples, the learning rate ``lr`` constant or (``cosine``) annealed to 0; the mean loss of the last
-    ``ceil(n / batch)`` minibatches (about one pass)."""
-    import torch
-
-    opt = torch.optim.Adam(params, lr=lr)
-    sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, steps) if cosine else None
-    gen = torch.Generator().manual_seed(seed)
-    recent: deque[tuple[float, int]] = deque(maxlen=-(-n // batch))  # (loss, minibatch size) of the last pass
-    done = 0
-    while done < steps:
-        perm = torch.randperm(n, generator=gen)
-        for i in range(0, n, batch):
-            if done == steps:
-                break
-            idx = perm[i : i + batch]
-            loss = loss_fn(idx)
-            opt.zero_grad()
-            loss.backward()
-            opt.step()
-            if sched is not None:
-                sched.step()
-            recent.append((loss.item(), len(idx)))
-            done += 1
-    return sum(v * k for v, k in recent) / sum(k for _, k in recent) if recent else float("nan")
-
-
-def bc_scale(labels: np.ndarray) -> np.ndarray:
-    """(nu,) per-joint scale of ``--bc-normalize``: the std of the (M, nu) teacher labels (agent units), at least
-    :data:`BC_SCALE_FLOOR`."""
-    return np.maximum(np.asarray(labels, dtype=np.float64).std(axis=0), BC_SCALE_FLOOR)
-
-
-def mean_action(policy):
-    """``obs (obs_dim,) -> policy's mean action (act_dim,)``, agent units, float64, without gradients: the student
-    of DAgger and of the critic fit."""
-    import torch
-
-    def act(obs):
-        with torch.no_grad():
-            t = torch.as_tensor(obs[None], dtype=torch.float32)
-            return policy.get_distribution(t).distribution.mean.numpy()[0].astype(float)
-
-    return act
-
 
 def make_pretrain(args: Args):
     """The ``pretrain`` hook of :func:`train.common.train`: teacher, DAgger, critic fit; returns its stats."""
 
     if args.init_from is not None:
-        return _pretrain_from(Path(args.init_from), args.finetune_log_std, args)
+        return pretrain_from(Path(args.init_from), args.finetune_log_std, args)
     where = teacher_where(args.workers, args.scheduler)  # checked before any training
 
     def pretrain(model, spec, run: Path) -> dict:
@@ -306,7 +257,7 @@ def make_pretrain(args: Args):
                 err = policy.get_distribution(O[idx]).distribution.mean - A[idx]
                 return ((err if inv is None else err * inv) ** 2).mean()
 
-            loss = _fit(actor, bc_loss, len(O), args.bc_steps, args.bc_batch, args.bc_lr, args.seed + r, cosine=True)
+            loss = fit(actor, bc_loss, len(O), args.bc_steps, args.bc_batch, args.bc_lr, args.seed + r, cosine=True)
             worst = sorted(teacher.episode_costs, key=lambda e: -e[1])[:WORST_EPISODES]
             rounds.append({"round": r, "rollout": "teacher" if r == 0 else "student", "rollout_mean_cost": round(cost, 1),
                            "worst_episodes": [[int(i), round(float(c), 1)] for i, c in worst],
@@ -318,7 +269,7 @@ def make_pretrain(args: Args):
         model.save(run / "agent_bc.zip")
         spec.save(run / "agent_bc.zip")
 
-        critic = _fit_critic(policy, spec, student, teacher.targets, rng, args) if args.critic_episodes > 0 else None
+        critic = fit_critic(policy, spec, student, teacher.targets, rng, args) if args.critic_episodes > 0 else None
         model.save(run / "agent_init.zip")  # PPO's starting point (--init-from)
         spec.save(run / "agent_init.zip")
         return {"targets": teacher.targets.round(6).tolist(), "plan_time_s": round(t_plan, 1), "replanned": teacher.replanned,
@@ -327,37 +278,6 @@ def make_pretrain(args: Args):
                 "critic_mse": critic}
 
     return pretrain
-
-
-def _fit_critic(policy, spec, student, targets: np.ndarray, rng: np.random.Generator, args: Args) -> float:
-    """Fit ``policy``'s value network to Monte-Carlo returns (gamma = 1 returns-to-go of the scaled training
-    reward) of ``student`` (``obs -> agent action``) in ``args.critic_episodes`` noise-free episodes, cycling
-    over ``targets`` ((n, 3) m), even when PPO's episodes carry the trial noise: the critic's starting values
-    only. Returns the fit's final mean squared error (reward units squared)."""
-    import torch
-
-    env = spec.make_env(monitor=False, scale_reward=True)
-    obs_c, ret_c = [], []
-    for e in range(args.critic_episodes):
-        obs, _ = env.reset(seed=int(rng.integers(2**31)), options={"target": targets[e % len(targets)]})
-        ep_o, ep_r, done = [], [], False
-        while not done:
-            ep_o.append(obs.copy())
-            obs, rew, done, _, _ = env.step(student(obs).astype(np.float32))
-            ep_r.append(rew)
-        obs_c += ep_o
-        ret_c += list(np.cumsum(ep_r[::-1])[::-1])  # gamma = 1 returns-to-go
-    Oc = torch.as_tensor(np.array(obs_c), dtype=torch.float32)
-    Rc = torch.as_tensor(np.array(ret_c), dtype=torch.float32)
-    vparams = list(policy.mlp_extractor.value_net.parameters()) + list(policy.value_net.parameters())
-    value_hidden = getattr(policy.features_extractor, "value", None)  # an ensemble's (train.ensemble)
-    if value_hidden is not None:
-        vparams = list(value_hidden.parameters()) + vparams
-
-    def v_loss(idx):
-        return ((policy.predict_values(Oc[idx]).squeeze(-1) - Rc[idx]) ** 2).mean()
-
-    return _fit(vparams, v_loss, len(Oc), 50 * -(-len(Oc) // args.bc_batch), args.bc_batch, 1e-3, args.seed)
 
 
 #: Costliest episodes of each DAgger round recorded as [target index, total cost] (``worst_episodes`` of its
@@ -386,94 +306,6 @@ def _add_hard_targets(teacher: Teacher, student, n: int, n_candidates: int, rng:
             "hard_added_costs": [round(float(c), 1) for c in costs[worst]],
             "hard_plan_costs": [round(float(c), 2) for c in teacher.plan_costs[before:]],
             "hard_plan_time_s": round(time.time() - t0, 1)}
-
-
-def init_policy_kwargs(source: Path, default: dict | None) -> dict | None:
-    """The policy kwargs of ``--init-from``'s agent when it is an ensemble (``train.ensemble``: an
-    :class:`~wam_ofc_gym.policies.features.EnsembleFeatures` extractor, ``net_arch`` empty), read without
-    unpickling; else ``default`` (the source must then have this run's network: ``set_parameters`` checks).
-    ``source``: a run directory (its ``agent_init.zip``) or an agent ``.zip``; a missing one gives ``default``
-    (:func:`_pretrain_from` names the argument)."""
-    from stable_baselines3 import PPO
-
-    from wam_ofc_gym.policies import sb3_zip
-
-    path = source / "agent_init.zip" if source.is_dir() else source
-    if not path.is_file():
-        return default
-    kwargs = sb3_zip.custom_objects(sb3_zip.read_data(path), PPO, path).get("policy_kwargs") or {}
-    return kwargs if is_ensemble(kwargs) else default
-
-
-def is_ensemble(policy_kwargs: dict | None) -> bool:
-    """True when ``policy_kwargs`` (SB3's) name an :class:`~wam_ofc_gym.policies.features.EnsembleFeatures`
-    extractor, i.e. a ``train.ensemble`` network."""
-    fx = (policy_kwargs or {}).get("features_extractor_class")
-    return fx is not None and fx.__name__ == "EnsembleFeatures"
-
-
-def _pretrain_from(source: Path, log_std: float, args: Args):
-    """The ``pretrain`` hook of ``--init-from``: load ``agent_init.zip`` of a finished imitation (a run directory
-    or the file) into the model, after checking that its env settings are this run's, and set the policy's log
-    std to ``log_std`` (``--finetune-log-std``; the source's own when it is the same); its imitation record and
-    ``agent_bc.zip`` are copied into the new run (so ``train.select`` and ``train.ship`` see the imitation).
-
-    Any other agent ``.zip`` (a shipped agent, a ``train.ensemble`` output) is itself the starting point and is
-    copied in as ``agent_bc.zip``. An ensemble keeps its actor and critic apart (:func:`train.ensemble.keep_blocks`)
-    and gets its critic fitted to its own returns (its value network is its first member's), in
-    ``args.critic_episodes`` episodes to ``args.n_targets`` targets of the training box drawn with the seed."""
-    import shutil
-
-    from wam_ofc_gym.wrappers import RLEnvSpec
-
-    path = source / "agent_init.zip" if source.is_dir() else source
-    if not path.is_file():
-        raise ValueError(f"init_from must be a guided run directory holding agent_init.zip, or an agent .zip; "
-                         f"{str(source)!r} is neither")
-    src_spec = RLEnvSpec.load(path)
-
-    def pretrain(model, spec, run: Path) -> dict:
-        if src_spec != spec:
-            raise ValueError(f"init_from {str(path)!r} was trained on other env settings: {src_spec} "
-                             f"against this run's {spec}")
-        import torch
-
-        model.set_parameters(str(path), exact_match=True, device="cpu")  # weights only, no unpickling
-        with torch.no_grad():
-            model.policy.log_std.fill_(log_std)
-        from wam_ofc_gym.policies.features import EnsembleFeatures
-
-        ensemble = isinstance(model.policy.features_extractor, EnsembleFeatures)  # init_policy_kwargs' network
-        if ensemble:
-            from train.ensemble import keep_blocks
-
-            keep_blocks(model.policy)
-            if args.critic_episodes > 0:
-                from wam_ofc_gym.tasks import target_set
-
-                rng = np.random.default_rng(args.seed)
-                targets = target_set(args.n_targets, rng, args.target_design)
-                critic_mse = _fit_critic(model.policy, spec, mean_action(model.policy), targets, rng, args)
-            model.save(run / "agent_init.zip")  # PPO's starting point: the ensemble with its own critic
-            spec.save(run / "agent_init.zip")
-        record = path.parent / "pretrain.json"
-        pre = json.loads(record.read_text()) if record.is_file() and path.name == "agent_init.zip" else {}
-        # a run's imitation (agent_bc.zip) and starting point beside its agent_init.zip; any other agent file
-        # (a shipped agent, an ensemble) is itself the starting point, so train.select scores it as the imitation
-        sources = ({name: path.parent / name for name in ("agent_bc.zip", "agent_init.zip")}
-                   if path.name == "agent_init.zip" else {"agent_bc.zip": path} if ensemble
-                   else {"agent_bc.zip": path, "agent_init.zip": path})
-        for name, src in sources.items():
-            if src.is_file() and src.resolve() != (run / name).resolve():
-                shutil.copyfile(src, run / name)
-                spec.save(run / name)
-        # train() replaces wall_time_s by this run's (loading only); the imitation's own stays beside it
-        if ensemble and args.critic_episodes > 0:
-            pre = {**pre, "critic_mse": critic_mse}
-        return {**pre, "init_from": str(path),
-                "imitation_wall_time_s": pre.get("imitation_wall_time_s", pre.get("wall_time_s"))}
-
-    return pretrain
 
 
 def main(argv: list[str] | None = None, args: Args | None = None):
