@@ -587,6 +587,28 @@ def test_ppo_trains_without_shaping_by_default_and_takes_the_flag(tmp_path):
         main(common + ["--run-dir", str(tmp_path / "bad"), "--shaping", "velocity"])
 
 
+def test_ppo_from_scratch_takes_a_per_joint_box_by_default_on_the_4dof_arm(tmp_path):
+    """train.ppo's default --torque-limit on WamReach4-v0 is SCRATCH_TORQUE_LIMIT's per-joint box (not
+    hyperparams.yml's 15 N m, which train.guided keeps): the spec and args.json carry it (the box it makes is
+    test_per_joint_torque_limit_sizes_each_joints_box's); --torque-limit 15 restores the one number; WamReach7-v0, without an entry, keeps hyperparams.yml's box; a box
+    with the wrong number of joints is a ValueError naming the argument."""
+    from train.ppo import SCRATCH_TORQUE_LIMIT, main
+
+    common = ["--total-timesteps", "0", "--n-envs", "2", "--no-progress-bar", "--no-time-features"]
+    assert SCRATCH_TORQUE_LIMIT["WamReach4-v0"] == [6.0, 12.0, 6.0, 12.0]
+    assert load_hyperparams(TrainArgs.hyperparams, "WamReach4-v0", "ppo")["env"]["torque_limit"] == 15.0
+    _, run, _ = main(common + ["--run-dir", str(tmp_path / "default")])
+    policy = SB3Policy.load(run / "agent.zip")
+    assert policy.spec.torque_limit == [6.0, 12.0, 6.0, 12.0]
+    assert json.loads((run / "args.json").read_text())["env"]["torque_limit"] == [6.0, 12.0, 6.0, 12.0]
+    _, run, _ = main(common + ["--run-dir", str(tmp_path / "15"), "--torque-limit", "15"])
+    assert SB3Policy.load(run / "agent.zip").spec.torque_limit == 15.0
+    _, run, _ = main(common + ["--run-dir", str(tmp_path / "wam7"), "--env-id", "WamReach7-v0"])
+    assert SB3Policy.load(run / "agent.zip").spec.torque_limit == 25.0
+    with pytest.raises(ValueError, match="torque_limit has 3 per-joint values but the env has 4 joints"):
+        main(common + ["--run-dir", str(tmp_path / "bad"), "--torque-limit", "6", "12", "6"])
+
+
 def test_shaping_anneal_sets_the_weight_at_each_rollout_and_checks_its_arguments(tmp_path):
     """--shaping-anneal F: at each rollout's start the training env's shaping weight is max(0, 1 - t / (F T)), t
     the decisions so far of T; outside [0, 1], or above 0 without a shaping, it is a ValueError naming the argument,

@@ -4,11 +4,13 @@
 
 Same set-up as ``train/sac.py`` (goal-conditioned training over random targets, evaluation on the paper's
 targets with the raw cost); hyperparameters from the ``ppo`` entry of ``train/hyperparams.yml``, with the
-overrides below (no shaping, time-to-go features, the bounds penalty, an annealed learning rate).
+overrides below (no shaping, time-to-go features, the bounds penalty, an annealed learning rate, a per-joint torque
+box on the 4-DoF arm).
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 
@@ -16,10 +18,25 @@ from train.common import TrainArgs, load_hyperparams, parse_args, ppo_policy_kwa
 from wam_ofc_gym.config import check_float
 
 
+#: PPO from scratch's torque box about g(q) per env, N m per joint, when --torque-limit is unset. WamReach4-v0: +-6
+#: on the base (joint 1) and the upper-arm rotation (joint 3), which do not lift the arm against gravity, and +-12 on
+#: the shoulder and elbow, which do (on held-out targets ILQG's plans stay within the box but for brief peaks); the
+#: +-15 box of hyperparams.yml let the agents spend a burst on the shoulder and the base in the first 0.2 s
+#: (reference/rl/scratch_noshape/energy_profile.json), and a +-12 box on every joint let seed 2 turn the base the
+#: far way round and never reach the box's left edge (reference/rl/scratch_tl12); the shipped ppo_wam4_sN are this
+#: box's runs (reference/rl/scratch_box6). An env without an entry keeps hyperparams.yml's box.
+SCRATCH_TORQUE_LIMIT = {"WamReach4-v0": [6.0, 12.0, 6.0, 12.0]}
+
+
 @dataclass
 class Args(TrainArgs):
     """PPO on a WAM reaching env (unset values come from train/hyperparams.yml)."""
 
+    torque_limit: list[float] | None = None
+    """the agent's torque box, +-N m about g(q): one number for every joint or one per joint; unset:
+    :data:`SCRATCH_TORQUE_LIMIT`'s for the env (on WamReach4-v0 +-6 N m on the base and upper-arm rotation, +-12 N m
+    on the shoulder and elbow), else hyperparams.yml's (the box train/guided.py's fine-tuning keeps); --torque-limit
+    15: the 4-DoF recipe before"""
     shaping: str | None = "none"
     """potential-based shaping for learning: "none" (default), "position", "terminal", "ramp" or "hold". Default "none" and
     not hyperparams.yml's "position" (which train/guided.py's fine-tuning keeps): on WamReach4-v0 seeds 1-3 it
@@ -62,6 +79,8 @@ def main(argv: list[str] | None = None, args: Args | None = None):
     from train.anchor import AnchoredPPO, check_weight
 
     args = parse_args(Args, argv) if args is None else args
+    if args.torque_limit is None and args.env_id in SCRATCH_TORQUE_LIMIT:
+        args = dataclasses.replace(args, torque_limit=list(SCRATCH_TORQUE_LIMIT[args.env_id]))
     # ALGO LOGIC: PPO's settings are in hyperparams.yml's "algo" entry and these overrides
     if args.gae_lambda is not None:
         check_float(args.gae_lambda, "gae_lambda", low=0.0, high=1.0)
