@@ -33,7 +33,8 @@ ppo-defaults: &ppo-defaults
   env:
     <<: *env-defaults
     n_envs: 8
-    torque_limit: 15.0        # N m about g(q); ILQG's 4-DoF plans stay within 11 N m of g(q)
+    torque_limit: 15.0        # N m about g(q); ILQG's 4-DoF plans stay within 11 N m of g(q); train/guided.py's box;
+                              # train/ppo.py from scratch defaults to its SCRATCH_TORQUE_LIMIT per joint
     shaping: position         # potential -w_p|r(q) - r_tar|^2 (learning only; exact with gamma = 1); train/guided.py's
                               # fine-tuning; train/ppo.py from scratch defaults to --shaping none
   algo:
