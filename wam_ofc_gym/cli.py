@@ -38,113 +38,16 @@ from pathlib import Path
 
 import numpy as np
 
-
-class CliError(ValueError):
-    """A user error found by a sub-command; printed as one line, exit status 1."""
-
-
-class _Parser(argparse.ArgumentParser):
-    """``argparse`` with one-line usage errors (exit status 2)."""
-
-    def error(self, message):
-        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
-
-
-def _target(spec: str):
-    """A target name, or "x,y,z" in m."""
-    if "," in spec:
-        try:
-            vals = [float(v) for v in spec.split(",")]
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"--target must be a name or x,y,z in m, got {spec!r}") from None
-        if len(vals) != 3:
-            raise argparse.ArgumentTypeError(f"--target x,y,z needs 3 numbers, got {spec!r}")
-        return vals
-    return spec
-
-
-def _int_at_least(v: str, low: int, what: str) -> int:
-    """Parse ``v`` as an integer >= ``low`` (an argparse type; ``what`` names it in the error)."""
-    try:
-        n = int(v)
-    except ValueError:
-        n = None
-    if n is None or n < low:
-        raise argparse.ArgumentTypeError(f"expected {what} >= {low}, got {v!r}")
-    return n
-
-
-def _positive_int(v: str) -> int:
-    return _int_at_least(v, 1, "an integer")
-
-
-def _seed(v: str) -> int:
-    return _int_at_least(v, 0, "an integer seed")
-
-
-def _env_id(v: str) -> str:
-    from . import ENV_IDS
-
-    if v not in ENV_IDS:
-        raise argparse.ArgumentTypeError(f"unknown env id {v!r}; allowed: {', '.join(ENV_IDS)}")
-    return v
-
-
-def _tasks(v: str) -> tuple:
-    from .reproduce import TASKS
-
-    tasks = tuple(t.strip() for t in v.split(",") if t.strip())
-    bad = [t for t in tasks if t not in TASKS]
-    if bad or not tasks:
-        raise argparse.ArgumentTypeError(f"unknown task(s) {bad or [v]}; allowed: {','.join(TASKS)}")
-    return tasks
-
-
-def _controllers(v: str) -> list:
-    from .reproduce import CONTROLLERS
-
-    names = [c.strip() for c in v.split(",") if c.strip()]
-    extra = [n for n in names if n not in CONTROLLERS and not n.endswith(".zip")]
-    if extra or not names:
-        raise argparse.ArgumentTypeError(f"unknown controller(s) {extra or [v]}; allowed: {','.join(CONTROLLERS)} "
-                                         "or an SB3 agent .zip")
-    return names
-
-
-def _check_output(path, flag: str, *, directory: bool = False) -> Path:
-    """Fail early (before any solve or mkdir) when ``path`` cannot be written."""
-    p = Path(path).absolute()
-    if directory and p.exists() and not p.is_dir():
-        raise CliError(f"{flag} {path}: exists and is not a directory")
-    if not directory and p.is_dir():
-        raise CliError(f"{flag} {path}: is a directory; give a file name")
-    anc = p if directory else p.parent
-    while not anc.exists():
-        anc = anc.parent
-    if not anc.is_dir():
-        raise CliError(f"{flag} {path}: {anc} is not a directory")
-    if not os.access(anc, os.W_OK | os.X_OK):
-        raise CliError(f"{flag} {path}: cannot write in {anc} (permission denied)")
-    return Path(path)
-
-
-def _check_agent(name: str) -> Path:
-    path = Path(name)
-    if not (path.is_file() or path.is_dir()):
-        raise CliError(f"no SB3 agent file or directory {name!r}")
-    return path
-
-
-def _print_json(obj) -> None:
-    print(json.dumps(obj, indent=1, sort_keys=True, default=float))
+from .cli_args import (CliError, Parser, check_agent, check_output, controllers_arg, env_id_arg, positive_int_arg,
+                       print_json, seed_arg, target_arg, tasks_arg)
 
 
 def cmd_reproduce(a) -> int:
     from .reproduce import reproduce
 
-    _check_output(a.out, "--out", directory=True)
+    check_output(a.out, "--out", directory=True)
     for name in a.rl or ():
-        _check_agent(name)
+        check_agent(name)
     ref = None
     if a.compare is not None:
         from .compare import load_results
@@ -184,13 +87,13 @@ def cmd_solve(a) -> int:
 
     from .policies.ilqg import ILQGPolicy
 
-    _check_output(a.out if str(a.out).endswith(".npz") else f"{a.out}.npz", "--out")
+    check_output(a.out if str(a.out).endswith(".npz") else f"{a.out}.npz", "--out")
     env = gym.make(a.env, frame_skip=a.frame_skip)
     pol = ILQGPolicy(env, multires=a.multires, max_iter=a.max_iter)
     obs, info = env.reset(seed=a.seed, options={"target": a.target})
     _solve_plan(pol, obs, info, a.quiet)
     path = pol.save(a.out)
-    _print_json({"saved": str(path), "env_id": a.env, "target": a.target, **pol.plan.stats, "cost": pol.plan.cost})
+    print_json({"saved": str(path), "env_id": a.env, "target": a.target, **pol.plan.stats, "cost": pol.plan.cost})
     env.close()
     return 0 if pol.plan.stats["converged"] else 1
 
@@ -238,7 +141,7 @@ def cmd_evaluate(a) -> int:
             options["target"] = {"pos": list(pol.plan.target.pos), "rot": np.asarray(pol.plan.target.rot).tolist()}
     res = run_trials(env, pol, n_trials=a.trials, seed=a.seed, options=options,
                      perturbations=None if a.no_noise else "trial", progress=False if a.no_progress else "evaluate")
-    _print_json({"policy": str(path), "env_id": env_id, "n_trials": a.trials, "metrics": res.aggregate()})
+    print_json({"policy": str(path), "env_id": env_id, "n_trials": a.trials, "metrics": res.aggregate()})
     env.close()
     return 0
 
@@ -252,10 +155,10 @@ def cmd_compare(a) -> int:
 
     names = a.controllers
     if a.out:
-        _check_output(a.out, "--out")
+        check_output(a.out, "--out")
     for name in names:
         if name.endswith(".zip"):
-            _check_agent(name)
+            check_agent(name)
     env = gym.make(a.env)
     agents = {n: _load_controller(Path(n), env, a.trust_agent) for n in names if n.endswith(".zip")}  # before the solve
     obs, info = env.reset(seed=a.seed, options={"target": a.target})
@@ -271,7 +174,7 @@ def cmd_compare(a) -> int:
                          progress=False if a.no_progress else name)
         out["controllers"][name] = res.aggregate()
     env.close()
-    _print_json(out)
+    print_json(out)
     if a.out:
         from .fileio import atomic_write_text
 
@@ -301,7 +204,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     from . import ENV_IDS
 
-    p = _Parser(prog="wam-ofc", description="Optimal feedback control for the Barrett WAM (MuJoCo).",
+    p = Parser(prog="wam-ofc", description="Optimal feedback control for the Barrett WAM (MuJoCo).",
                 epilog=f"env ids: {', '.join(ENV_IDS)}. Targets: center, left, right (position tasks), front, down "
                        f"(WamReach7Pose-v0), or x,y,z in m. Controllers: {', '.join(CONTROLLER_NAMES)}, or an SB3 "
                        "agent .zip. Each sub-command has its own --help.")
@@ -313,9 +216,9 @@ def build_parser() -> argparse.ArgumentParser:
     r = sub.add_parser("reproduce", help="regenerate the paper's tables and figures in simulation")
     r.add_argument("--out", default="results", help="output directory (default: results)")
     r.add_argument("--quick", action="store_true", help="reduced run (4-DoF center, 3 trials), under 2 minutes")
-    r.add_argument("--trials", type=_positive_int, default=None, help="trials per controller (default 10; quick 3)")
-    r.add_argument("--seed", type=_seed, default=0, help="master seed (default 0)")
-    r.add_argument("--tasks", type=_tasks, default=None, help="comma-separated subset of wam4,wam7,wam7pose")
+    r.add_argument("--trials", type=positive_int_arg, default=None, help="trials per controller (default 10; quick 3)")
+    r.add_argument("--seed", type=seed_arg, default=0, help="master seed (default 0)")
+    r.add_argument("--tasks", type=tasks_arg, default=None, help="comma-separated subset of wam4,wam7,wam7pose")
     r.add_argument("--no-progress", action="store_true", help="no progress bar")
     r.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
     r.add_argument("--rl", nargs="+", default=None, metavar="AGENT",
@@ -331,14 +234,14 @@ def build_parser() -> argparse.ArgumentParser:
     r.set_defaults(func=cmd_reproduce)
 
     s = sub.add_parser("solve", help="plan one reach with ILQG and save the policy (.npz)")
-    s.add_argument("--env", type=_env_id, default="WamReach4-v0", help="env id (default: WamReach4-v0)")
-    s.add_argument("--target", type=_target, default="center", help="a name or x,y,z (m)")
+    s.add_argument("--env", type=env_id_arg, default="WamReach4-v0", help="env id (default: WamReach4-v0)")
+    s.add_argument("--target", type=target_arg, default="center", help="a name or x,y,z (m)")
     s.add_argument("--out", required=True, help="policy file (.npz)")
     s.add_argument("--multires", action=argparse.BooleanOptionalAction, default=None,
                    help="coarse-to-fine solve (section IV-C); default: automatic (on whenever the plan grid allows it)")
-    s.add_argument("--frame-skip", type=_positive_int, default=1, help="plant steps per action (default 1: 500 Hz)")
-    s.add_argument("--max-iter", type=_positive_int, default=500, help="ILQG iteration limit (default 500)")
-    s.add_argument("--seed", type=_seed, default=0, help="reset seed of the planned episode (default 0)")
+    s.add_argument("--frame-skip", type=positive_int_arg, default=1, help="plant steps per action (default 1: 500 Hz)")
+    s.add_argument("--max-iter", type=positive_int_arg, default=500, help="ILQG iteration limit (default 500)")
+    s.add_argument("--seed", type=seed_arg, default=0, help="reset seed of the planned episode (default 0)")
     s.add_argument("--quiet", action="store_true",
                    help="no per-iteration solver lines on stderr (iteration, cost, reduction, regularisation mu, "
                         "step alpha; default: printed)")
@@ -346,25 +249,25 @@ def build_parser() -> argparse.ArgumentParser:
 
     e = sub.add_parser("evaluate", help="run a saved policy for N seeded trials")
     e.add_argument("policy", help="an ILQG .npz (wam-ofc solve) or an SB3 .zip (train/)")
-    e.add_argument("--env", type=_env_id, default=None, help="env id (default: the file's, or the agent's sidecar)")
-    e.add_argument("--target", type=_target, default=None, help="default: the policy's own target")
-    e.add_argument("--trials", type=_positive_int, default=10, help="seeded trials (default 10, the paper's)")
-    e.add_argument("--seed", type=_seed, default=0, help="master seed of the trials (default 0)")
-    e.add_argument("--frame-skip", type=_positive_int, default=None, help="default: the file's")
+    e.add_argument("--env", type=env_id_arg, default=None, help="env id (default: the file's, or the agent's sidecar)")
+    e.add_argument("--target", type=target_arg, default=None, help="default: the policy's own target")
+    e.add_argument("--trials", type=positive_int_arg, default=10, help="seeded trials (default 10, the paper's)")
+    e.add_argument("--seed", type=seed_arg, default=0, help="master seed of the trials (default 0)")
+    e.add_argument("--frame-skip", type=positive_int_arg, default=None, help="default: the file's")
     e.add_argument("--no-noise", action="store_true", help="no trial variation")
     e.add_argument("--no-progress", action="store_true", help="no progress bar over the trials (stderr)")
     e.add_argument("--trust-agent", **trust)
     e.set_defaults(func=cmd_evaluate)
 
     c = sub.add_parser("compare", help="a chosen set of controllers on one task")
-    c.add_argument("--env", type=_env_id, default="WamReach4-v0", help="env id (default: WamReach4-v0)")
-    c.add_argument("--target", type=_target, default="center", help="a name or x,y,z (m) (default: center)")
-    c.add_argument("--controllers", type=_controllers,
+    c.add_argument("--env", type=env_id_arg, default="WamReach4-v0", help="env id (default: WamReach4-v0)")
+    c.add_argument("--target", type=target_arg, default="center", help="a name or x,y,z (m) (default: center)")
+    c.add_argument("--controllers", type=controllers_arg,
                    default=["min_jerk_a", "min_jerk_b", "min_jerk_c", "min_jerk_d", "ilqg"],
                    help=f"comma-separated, of {', '.join(CONTROLLER_NAMES)} or SB3 .zip files "
                         "(default: min_jerk_a..d and ilqg)")
-    c.add_argument("--trials", type=_positive_int, default=10, help="seeded trials per controller (default 10)")
-    c.add_argument("--seed", type=_seed, default=0, help="master seed of the trials (default 0)")
+    c.add_argument("--trials", type=positive_int_arg, default=10, help="seeded trials per controller (default 10)")
+    c.add_argument("--seed", type=seed_arg, default=0, help="master seed of the trials (default 0)")
     c.add_argument("--multires", action=argparse.BooleanOptionalAction, default=None,
                    help="coarse-to-fine solve (default: automatic, as ILQGPolicy)")
     c.add_argument("--out", default=None, help="also write the JSON here")

@@ -4,11 +4,11 @@ from __future__ import annotations
 
 import argparse
 
-from .cli import CliError, _check_output, _env_id, _int_at_least, _positive_int, _print_json, _seed
+from .cli_args import CliError, check_output, env_id_arg, int_at_least, positive_int_arg, print_json, seed_arg
 
 
 def _workers(v: str) -> int:
-    return _int_at_least(v, 0, "a worker count (0: serial in this process)")
+    return int_at_least(v, 0, "a worker count (0: serial in this process)")
 
 
 def _scheduler(v: str) -> str:
@@ -31,7 +31,7 @@ def where_args(p, workers_help: str = "a Dask LocalCluster of N worker processes
 def cmd_sweep(a) -> int:
     from .sweep import sweep
 
-    _check_output(a.out, "--out", directory=True)
+    check_output(a.out, "--out", directory=True)
     res = sweep(a.spec, a.out, workers=a.workers, scheduler=a.scheduler, progress=not a.no_progress)
     print(f"{res['jobs']} jobs ({res['ran']} run on {res['where']} in {res['wall_s']:.1f} s, {res['resumed']} stored "
           f"before): {res['table']}, {res['summary']}")
@@ -47,13 +47,13 @@ def cmd_library_build(a) -> int:
     from .library import build_library
 
     out = a.out if str(a.out).endswith(".npz") else f"{a.out}.npz"
-    _check_output(out, "--out")
+    check_output(out, "--out")
     lib, info = build_library(a.env, a.targets, seed=a.seed, workers=a.workers, scheduler=a.scheduler,
                               progress=not a.no_progress, store=library_store(out))
     if len(lib) == 0:
         raise CliError(f"none of the {a.targets} solves converged; no library written")
     path = lib.save(out)
-    _print_json({"saved": str(path), **info})
+    print_json({"saved": str(path), **info})
     return 0
 
 
@@ -68,11 +68,11 @@ def add_cluster_commands(sub) -> None:
     lb = sub.add_parser("library", help="the initialisation library of section IV-C").add_subparsers(
         dest="library_command", required=True).add_parser(
         "build", help="solve N random reaches (on Dask) and save them as an initialisation library (.npz)")
-    lb.add_argument("--env", type=_env_id, default="WamReach4-v0", help="env id (default: WamReach4-v0)")
-    lb.add_argument("--targets", type=_positive_int, required=True, help="number of random targets to solve")
+    lb.add_argument("--env", type=env_id_arg, default="WamReach4-v0", help="env id (default: WamReach4-v0)")
+    lb.add_argument("--targets", type=positive_int_arg, required=True, help="number of random targets to solve")
     lb.add_argument("--out", required=True, help="library file (.npz); each finished solve is also stored in "
                     "LIB.jobs/, and rerunning the same command skips the solves stored there (resume)")
-    lb.add_argument("--seed", type=_seed, default=0, help="seed of the target draws (default 0)")
+    lb.add_argument("--seed", type=seed_arg, default=0, help="seed of the target draws (default 0)")
     where_args(lb)
     lb.add_argument("--no-progress", action="store_true", help="no progress bar")
     lb.set_defaults(func=cmd_library_build)
