@@ -11,6 +11,11 @@ import numpy as np
 from train.imitation import fit_critic, mean_action
 
 
+def agent_file(source: Path) -> Path:
+    """The agent file ``--init-from`` names: a run directory's ``agent_init.zip``, or ``source`` itself."""
+    return source / "agent_init.zip" if source.is_dir() else source
+
+
 def init_policy_kwargs(source: Path, default: dict | None) -> dict | None:
     """The policy kwargs of ``--init-from``'s agent when it is an ensemble (``train.ensemble``: an
     :class:`~wam_ofc_gym.policies.features.EnsembleFeatures` extractor, ``net_arch`` empty), read without
@@ -21,7 +26,7 @@ def init_policy_kwargs(source: Path, default: dict | None) -> dict | None:
 
     from wam_ofc_gym.policies import sb3_zip
 
-    path = source / "agent_init.zip" if source.is_dir() else source
+    path = agent_file(source)
     if not path.is_file():
         return default
     kwargs = sb3_zip.custom_objects(sb3_zip.read_data(path), PPO, path).get("policy_kwargs") or {}
@@ -49,7 +54,7 @@ def pretrain_from(source: Path, log_std: float, args):
 
     from wam_ofc_gym.wrappers import RLEnvSpec
 
-    path = source / "agent_init.zip" if source.is_dir() else source
+    path = agent_file(source)
     if not path.is_file():
         raise ValueError(f"init_from must be a guided run directory holding agent_init.zip, or an agent .zip; "
                          f"{str(source)!r} is neither")
