@@ -590,8 +590,9 @@ def test_ppo_trains_without_shaping_by_default_and_takes_the_flag(tmp_path):
 def test_ppo_from_scratch_takes_a_per_joint_box_by_default_on_the_4dof_arm(tmp_path):
     """train.ppo's default --torque-limit on WamReach4-v0 is SCRATCH_TORQUE_LIMIT's per-joint box (not
     hyperparams.yml's 15 N m, which train.guided keeps): the spec and args.json carry it (the box it makes is
-    test_per_joint_torque_limit_sizes_each_joints_box's); --torque-limit 15 restores the one number; WamReach7-v0, without an entry, keeps hyperparams.yml's box; a box
-    with the wrong number of joints is a ValueError naming the argument."""
+    test_per_joint_torque_limit_sizes_each_joints_box's); --torque-limit 15 restores the one number; WamReach7-v0,
+    without an entry, keeps hyperparams.yml's box; a box with the wrong number of joints is a ValueError naming the
+    argument."""
     from train.ppo import SCRATCH_TORQUE_LIMIT, main
 
     common = ["--total-timesteps", "0", "--n-envs", "2", "--no-progress-bar", "--no-time-features"]

@@ -1,5 +1,6 @@
 """Argument types and checks shared by the ``wam-ofc`` sub-commands (:mod:`wam_ofc_gym.cli`,
-:mod:`wam_ofc_gym.cli_cluster`): each refuses a bad value with one line naming the flag and the allowed values."""
+:mod:`wam_ofc_gym.cli_cluster`): the argparse types, which refuse a bad value with the allowed range or names, the
+output and agent checks, which fail with one line before anything runs, and the JSON printer."""
 
 from __future__ import annotations
 
