@@ -14,15 +14,16 @@ from train.common import TrainArgs, train  # noqa: E402
 from wam_ofc_gym.policies.sb3 import SB3Policy  # noqa: E402
 
 
-def _agent(tmp_path, seed: int, net_arch, exp: str = "m", activation=None):
-    """An untrained PPO agent of WamReach4-v0 with the time-to-go features (train.common.train, 0 decisions)."""
+def _agent(tmp_path, seed: int, net_arch, exp: str = "m", activation=None, hand: bool = False):
+    """An untrained PPO agent of WamReach4-v0 with the time-to-go features (with ``hand``: and the hand's offset
+    from the target) (train.common.train, 0 decisions)."""
     import gymnasium as gym
 
     from wam_ofc_gym.policies.features import time_features_kwargs
 
     torch.set_num_threads(1)
     kwargs = {"net_arch": net_arch, "activation_fn": activation or torch.nn.ReLU,
-              **time_features_kwargs(gym.make("WamReach4-v0"))}
+              **time_features_kwargs(gym.make("WamReach4-v0"), hand=hand)}
     args = TrainArgs(run_dir=str(tmp_path), progress_bar=False, eval_freq=10**9, checkpoint_freq=0, total_timesteps=0,
                      n_envs=2, frame_skip=10, seed=seed, exp_name=exp)
     _, run, _ = train(args, "ppo", PPO, {"n_steps": 64, "batch_size": 64, "policy_kwargs": kwargs})
@@ -104,6 +105,25 @@ def test_ensemble_mean_action_is_the_members_mean(tmp_path):
         member_file(tmp_path)
     with pytest.raises(ValueError, match="neither a run directory nor an agent .zip"):
         member_file(tmp_path / "missing.zip")
+
+
+def test_ensemble_of_members_with_the_hand_features(tmp_path):
+    """Members with the hand's offset among their features combine into one agent whose mean action is theirs,
+    and the safe loader rebuilds it; a member without that feature is refused (its network differs)."""
+    from train.ensemble import main
+
+    a = _agent(tmp_path, 1, [16, 16], "ha", hand=True)
+    b = _agent(tmp_path, 2, [16, 16], "hb", hand=True)
+    ens, pa, pb = SB3Policy.load(main([str(a), str(b), "--out", str(tmp_path / "ens")])), SB3Policy.load(a), SB3Policy.load(b)
+    assert ens.model.policy.features_extractor.base.hand is not None
+    obs0, _ = ens.make_env().reset(seed=0)
+    obs = obs0 + np.random.default_rng(0).normal(0.0, 0.3, size=(64, obs0.size))
+    ma, mb = _means(pa, obs), _means(pb, obs)
+    assert np.abs(ma - mb).max() > 1e-3
+    np.testing.assert_allclose(_means(ens, obs), (ma + mb) / 2, atol=1e-5)
+    plain = _agent(tmp_path, 3, [16, 16], "plain")
+    with pytest.raises(ValueError, match="member 1's network"):
+        main([str(a), str(plain), "--out", str(tmp_path / "bad")])
 
 
 def test_teacher_seed_shares_the_teacher_and_not_the_episodes(tmp_path):

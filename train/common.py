@@ -144,16 +144,23 @@ def load_hyperparams(path: str | Path, env_id: str, algo: str) -> dict:
     return json.loads(json.dumps(table[env_id][algo]))  # a deep copy without YAML anchors' sharing
 
 
-def ppo_policy_kwargs(hyperparams: str | Path, env_id: str, time_features: bool, **extra) -> dict:
+def ppo_policy_kwargs(hyperparams: str | Path, env_id: str, time_features: bool, hand_features: bool = False,
+                      **extra) -> dict:
     """hyperparams.yml's PPO ``policy_kwargs`` of ``env_id``, updated by ``extra``, and with ``time_features`` the
-    entries of :class:`~wam_ofc_gym.policies.features.TimeToGoFeatures` for that env (train/ppo.py, train/guided.py)."""
+    entries of :class:`~wam_ofc_gym.policies.features.TimeToGoFeatures` for that env (train/ppo.py, train/guided.py),
+    with ``hand_features`` also the hand's offset from the target (:class:`~wam_ofc_gym.policies.features.HandError`).
+
+    Raises:
+        ValueError: ``hand_features`` without ``time_features`` (the offset is part of the time-to-go extractor)."""
+    if hand_features and not time_features:
+        raise ValueError("hand_features needs time_features (the hand's offset is part of TimeToGoFeatures)")
     kwargs = {**load_hyperparams(hyperparams, env_id, "ppo").get("algo", {}).get("policy_kwargs", {}), **extra}
     if time_features:
         import gymnasium as gym
 
         from wam_ofc_gym.policies.features import time_features_kwargs
 
-        kwargs.update(time_features_kwargs(gym.make(env_id)))
+        kwargs.update(time_features_kwargs(gym.make(env_id), hand=hand_features))
     return kwargs
 
 

@@ -131,6 +131,9 @@ class Args(TrainArgs):
     """give the policy and value networks time-to-go features exp(-(1 - phase) T / tau) beside the observation
     (:class:`~wam_ofc_gym.policies.features.TimeToGoFeatures`), so that the imitation can make the teacher's
     sharp stop in the last decisions"""
+    hand_features: bool = False
+    """also give them the hand's offset from the target, (r(q) - r_tar) / 0.1 m, by forward kinematics inside the
+    network (:class:`~wam_ofc_gym.policies.features.HandError`); needs --time-features"""
     activation: str = "relu"
     """hidden-layer activation of the policy and value networks: "relu" (fits the teacher's reaches more
     closely than tanh) or "tanh" (SB3's default, what train/ppo.py uses)"""
@@ -326,7 +329,7 @@ def main(argv: list[str] | None = None, args: Args | None = None):
         raise ValueError(f"hard_targets must be >= 0 and hard_candidates >= max(1, hard_targets), got "
                          f"{args.hard_targets!r} and {args.hard_candidates!r}")
     # ALGO LOGIC: PPO from hyperparams.yml, with the fine-tuning overrides
-    policy_kwargs = ppo_policy_kwargs(args.hyperparams, args.env_id, args.time_features,
+    policy_kwargs = ppo_policy_kwargs(args.hyperparams, args.env_id, args.time_features, args.hand_features,
                                       activation_fn=getattr(torch.nn, ACTIVATIONS[args.activation]))
     if args.init_from is not None:  # an ensemble brings its own network
         policy_kwargs = init_policy_kwargs(Path(args.init_from), policy_kwargs)

@@ -70,6 +70,9 @@ class Args(TrainArgs):
     (:class:`~wam_ofc_gym.policies.features.TimeToGoFeatures`, as train/guided.py does; on WamReach4-v0 seeds 1-3
     they lowered the held-out cost of PPO from scratch for every seed, reference/rl/scratch_tf against rl/scratch;
     --no-time-features: the observation alone, the recipe before)"""
+    hand_features: bool = False
+    """also give them the hand's offset from the target, (r(q) - r_tar) / 0.1 m, by forward kinematics inside the
+    network (:class:`~wam_ofc_gym.policies.features.HandError`); needs --time-features"""
 
 
 def main(argv: list[str] | None = None, args: Args | None = None):
@@ -99,9 +102,10 @@ def main(argv: list[str] | None = None, args: Args | None = None):
         lr0 = args.learning_rate if args.learning_rate is not None else load_hyperparams(
             args.hyperparams, args.env_id, "ppo").get("algo", {}).get("learning_rate", 3e-4)
         override["learning_rate"] = LinearSchedule(lr0, args.lr_final, 1.0)  # over the whole total_timesteps
-    if args.time_features or args.log_std_init is not None:
+    if args.time_features or args.log_std_init is not None or args.hand_features:
         extra = {} if args.log_std_init is None else {"log_std_init": args.log_std_init}
-        override["policy_kwargs"] = ppo_policy_kwargs(args.hyperparams, args.env_id, args.time_features, **extra)
+        override["policy_kwargs"] = ppo_policy_kwargs(args.hyperparams, args.env_id, args.time_features,
+                                                      args.hand_features, **extra)
     if args.bound_coef > 0:
         return train(args, "ppo", AnchoredPPO, {**override, "bound_coef": args.bound_coef})
     return train(args, "ppo", PPO, override)
