@@ -209,7 +209,7 @@ def make_pretrain(args: Args):
     """The ``pretrain`` hook of :func:`train.common.train`: teacher, DAgger, critic fit; returns its stats."""
 
     if args.init_from is not None:
-        return pretrain_from(Path(args.init_from), args.finetune_log_std, args)
+        return pretrain_from(Path(args.init_from), args)
     where = teacher_where(args.workers, args.scheduler)  # checked before any training
 
     def pretrain(model, spec, run: Path) -> dict:

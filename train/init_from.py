@@ -40,10 +40,10 @@ def is_ensemble(policy_kwargs: dict | None) -> bool:
     return fx is not None and fx.__name__ == "EnsembleFeatures"
 
 
-def pretrain_from(source: Path, log_std: float, args):
+def pretrain_from(source: Path, args):
     """The ``pretrain`` hook of ``--init-from``: load ``agent_init.zip`` of a finished imitation (a run directory
     or the file) into the model, after checking that its env settings are this run's, and set the policy's log
-    std to ``log_std`` (``--finetune-log-std``; the source's own when it is the same); its imitation record and
+    std to ``args.finetune_log_std`` (the source's own when it is the same); its imitation record and
     ``agent_bc.zip`` are copied into the new run (so ``train.select`` and ``train.ship`` see the imitation).
 
     Any other agent ``.zip`` (a shipped agent, a ``train.ensemble`` output) is itself the starting point and is
@@ -68,7 +68,7 @@ def pretrain_from(source: Path, log_std: float, args):
 
         model.set_parameters(str(path), exact_match=True, device="cpu")  # weights only, no unpickling
         with torch.no_grad():
-            model.policy.log_std.fill_(log_std)
+            model.policy.log_std.fill_(args.finetune_log_std)
         from wam_ofc_gym.policies.features import EnsembleFeatures
 
         ensemble = isinstance(model.policy.features_extractor, EnsembleFeatures)  # init_policy_kwargs' network
