@@ -8,7 +8,8 @@ import gymnasium as gym
 import numpy as np
 import pytest
 
-from wam_ofc_gym.noise_study import NoiseTask, plot_noise_study, render_noise_markdown, run_noise_study
+from wam_ofc_gym.noise_report import plot_noise_study, render_noise_markdown
+from wam_ofc_gym.noise_study import NoiseTask, run_noise_study
 from wam_ofc_gym.policies.ilqg import ILQGPolicy
 
 

@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 
 from . import plots as P
-from .noise_study import plot_noise_study
+from .noise_report import plot_noise_study
 from .reproduce import LABELS, PAPER, CONTROLLERS, TASKS
 
 #: PNG file of each task's table figure.

@@ -99,7 +99,7 @@ def render_markdown(results: dict) -> str:
         lines.append("")
     lines += _mpc_sections(results)
     if "noise_study" in results:
-        from .noise_study import render_noise_markdown
+        from .noise_report import render_noise_markdown
 
         lines += render_noise_markdown(results["noise_study"]).splitlines() + [""]
     lines += ["## The paper's claims", "", "| claim | held | measured |", "|---|---|---|"]
