@@ -109,7 +109,7 @@ def agents_table(records: list[dict]) -> str:
 def _recipe(args: dict) -> str:
     """A guided run's recipe from its ``args.json`` (its arguments and resolved env settings; flags absent from
     older runs take the values those runs had: 64 independently drawn targets, no hard targets, no augmented
-    labels, noise-free PPO episodes, GAE λ 0.95)."""
+    labels, no hand features, noise-free PPO episodes, GAE λ 0.95)."""
     a = args["args"]
     noisy = args.get("env", {}).get("trial_noise", False)  # the resolved value (flag or hyperparams.yml)
     text = f"{a.get('n_targets', 64)} {a.get('target_design') or 'uniform'} targets"
@@ -118,6 +118,8 @@ def _recipe(args: dict) -> str:
                  f"(of {a.get('hard_candidates', 128)} fresh ones)")
     if a.get("augment"):
         text += f"; {a['augment']} augmented labels per visited state"
+    if a.get("hand_features"):
+        text += "; the hand's offset from the target among the features"
     text += (f"; PPO {a['total_timesteps'] / 1e3:.0f}k on {'noisy' if noisy else 'noise-free'} episodes, "
             f"lr {a['finetune_lr']:g}, log std {a['finetune_log_std']:g}")
     if a.get("finetune_target_kl", 0.01) != 0.01:
