@@ -89,6 +89,16 @@ class HandError(torch.nn.Module):
         self.scale = float(scale)
         for name, value in (("rot", rot), ("pos", pos), ("axis", axis), ("anchor", anchor), ("site", vec("site", site, 3))):
             self.register_buffer(name, torch.tensor(np.asarray(value), dtype=torch.float32), persistent=False)
+        # the cross-product matrices K of the axes and K @ K (float32, as forward used them), and which fixed
+        # offsets are the identity or which anchors zero: skipping those is exact, so the features are unchanged
+        K = torch.zeros(len(bodies), 3, 3)
+        a = self.axis
+        K[:, 0, 1], K[:, 0, 2], K[:, 1, 0], K[:, 1, 2], K[:, 2, 0], K[:, 2, 1] = -a[:, 2], a[:, 1], a[:, 2], -a[:, 0], -a[:, 1], a[:, 0]
+        self.register_buffer("K", K, persistent=False)
+        self.register_buffer("K2", torch.stack([k @ k for k in K]), persistent=False)
+        self._moved = [bool(self.pos[i].any()) for i in range(len(bodies))]
+        self._turned = [not torch.equal(self.rot[i], torch.eye(3)) for i in range(len(bodies))]
+        self._anchored = [bool(self.anchor[i].any()) for i in range(len(bodies))]
 
     def hand(self, observations: torch.Tensor) -> torch.Tensor:
         """(B, n_obs) observations -> (B, 3) hand positions r(q), m, world frame."""
@@ -97,15 +107,15 @@ class HandError(torch.nn.Module):
         p = observations.new_zeros(n, 3)
         eye = torch.eye(3, dtype=observations.dtype, device=observations.device)
         for i, qi in enumerate(self.qpos):
-            p = p + R @ self.pos[i]
-            R = R @ self.rot[i]
+            if self._moved[i]:
+                p = p + R @ self.pos[i]
+            if self._turned[i]:
+                R = R @ self.rot[i]
             if qi is not None:
-                a = self.axis[i]
-                K = torch.zeros(3, 3, dtype=a.dtype, device=a.device)
-                K[0, 1], K[0, 2], K[1, 0], K[1, 2], K[2, 0], K[2, 1] = -a[2], a[1], a[2], -a[0], -a[1], a[0]
                 q = observations[:, qi, None, None]
-                local = eye + torch.sin(q) * K + (1.0 - torch.cos(q)) * (K @ K)  # Rodrigues, (B, 3, 3)
-                p = p + torch.einsum("bij,bj->bi", R, self.anchor[i] - local @ self.anchor[i])
+                local = eye + torch.sin(q) * self.K[i] + (1.0 - torch.cos(q)) * self.K2[i]  # Rodrigues, (B, 3, 3)
+                if self._anchored[i]:
+                    p = p + torch.einsum("bij,bj->bi", R, self.anchor[i] - local @ self.anchor[i])
                 R = R @ local
         return p + R @ self.site
 
