@@ -610,6 +610,26 @@ def test_ppo_from_scratch_takes_a_per_joint_box_by_default_on_the_4dof_arm(tmp_p
         main(common + ["--run-dir", str(tmp_path / "bad"), "--torque-limit", "6", "12", "6"])
 
 
+def test_hand_features_flag_reaches_the_saved_agent(tmp_path):
+    """train.ppo --hand-features: the saved agent's features extractor computes the hand's offset (3 inputs more
+    than the time-to-go features), args.json records the flag, and the safe loader's agent acts like SB3's own
+    load; with --no-time-features it is a ValueError naming both flags, before any run directory is made."""
+    from train.ppo import main
+
+    common = ["--total-timesteps", "0", "--n-envs", "2", "--no-progress-bar"]
+    _, run, _ = main(common + ["--run-dir", str(tmp_path / "hand"), "--hand-features"])
+    policy, trusted = SB3Policy.load(run / "agent.zip"), SB3Policy.load(run / "agent.zip", trusted=True)
+    fx = policy.model.policy.features_extractor
+    assert fx.hand is not None and fx.features_dim == 12 + 5 + 3
+    assert json.loads((run / "args.json").read_text())["args"]["hand_features"] is True
+    obs, _ = policy.make_env().reset(seed=0)
+    np.testing.assert_array_equal(policy.model.predict(obs, deterministic=True)[0],
+                                  trusted.model.predict(obs, deterministic=True)[0])
+    with pytest.raises(ValueError, match="hand_features needs time_features"):
+        main(common + ["--run-dir", str(tmp_path / "bad"), "--hand-features", "--no-time-features"])
+    assert not (tmp_path / "bad").exists()
+
+
 def test_shaping_anneal_sets_the_weight_at_each_rollout_and_checks_its_arguments(tmp_path):
     """--shaping-anneal F: at each rollout's start the training env's shaping weight is max(0, 1 - t / (F T)), t
     the decisions so far of T; outside [0, 1], or above 0 without a shaping, it is a ValueError naming the argument,
