@@ -143,6 +143,8 @@ def test_hand_error_is_mujocos_site_position_minus_the_target(env_id):
     ({"body0": {"quat": [1.0, 0.0, float("nan"), 0.0]}}, r"bodies\[0\].quat must be a list of 4 finite numbers"),
     ({"body0": {"qpos": 12}}, r"bodies\[0\].qpos must be an int in \[0, 11\]"),
     ({"body0": {"axis": None}}, r"bodies\[0\] must give both axis and qpos"),
+    ({"body0": {"quat": [0.0, 0.0, 0.0, 0.0]}}, r"bodies\[0\].quat must be a non-zero quaternion"),
+    ({"body0": {"axis": [0.0, 0.0, 0.0]}}, r"bodies\[0\].axis must be a non-zero vector"),
 ])
 def test_hand_error_refuses_bad_arguments_by_name(change, fragment):
     import gymnasium as gym

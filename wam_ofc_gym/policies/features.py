@@ -74,7 +74,10 @@ class HandError(torch.nn.Module):
             raise ValueError(f"scale must be a finite length > 0 m, got {scale!r}")
         rot, pos, axis, anchor, self.qpos = [], [], [], [], []
         for i, b in enumerate(bodies):
-            w, x, y, z = vec(f"bodies[{i}].quat", b.get("quat"), 4) / np.linalg.norm(b.get("quat"))
+            quat = vec(f"bodies[{i}].quat", b.get("quat"), 4)
+            if not np.linalg.norm(quat) > 0:
+                raise ValueError(f"bodies[{i}].quat must be a non-zero quaternion (w, x, y, z), got {b.get('quat')!r}")
+            w, x, y, z = quat / np.linalg.norm(quat)
             rot.append([[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
                         [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
                         [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])
@@ -82,6 +85,8 @@ class HandError(torch.nn.Module):
             if (b.get("axis") is None) != (b.get("qpos") is None):
                 raise ValueError(f"bodies[{i}] must give both axis and qpos (a hinge) or neither, got {b!r}")
             a = np.zeros(3) if b.get("axis") is None else vec(f"bodies[{i}].axis", b["axis"], 3)
+            if b.get("axis") is not None and not a.any():
+                raise ValueError(f"bodies[{i}].axis must be a non-zero vector (a hinge's axis), got {b['axis']!r}")
             axis.append(a / np.linalg.norm(a) if a.any() else a)
             anchor.append(vec(f"bodies[{i}].anchor", b.get("anchor", [0.0, 0.0, 0.0]), 3))
             self.qpos.append(None if b.get("qpos") is None else index(f"bodies[{i}].qpos", b["qpos"], 1))
