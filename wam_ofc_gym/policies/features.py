@@ -55,6 +55,8 @@ class HandError(torch.nn.Module):
     """
 
     def __init__(self, n_obs: int, bodies: list[dict], site, target_index: int, scale: float = 0.1):
+        import mujoco
+
         super().__init__()
 
         def vec(name, v, n):
@@ -77,10 +79,9 @@ class HandError(torch.nn.Module):
             quat = vec(f"bodies[{i}].quat", b.get("quat"), 4)
             if not np.linalg.norm(quat) > 0:
                 raise ValueError(f"bodies[{i}].quat must be a non-zero quaternion (w, x, y, z), got {b.get('quat')!r}")
-            w, x, y, z = quat / np.linalg.norm(quat)
-            rot.append([[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-                        [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-                        [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])
+            mat = np.zeros(9)
+            mujoco.mju_quat2Mat(mat, quat / np.linalg.norm(quat))
+            rot.append(mat.reshape(3, 3))
             pos.append(vec(f"bodies[{i}].pos", b.get("pos"), 3))
             if (b.get("axis") is None) != (b.get("qpos") is None):
                 raise ValueError(f"bodies[{i}] must give both axis and qpos (a hinge) or neither, got {b!r}")
@@ -92,12 +93,12 @@ class HandError(torch.nn.Module):
             self.qpos.append(None if b.get("qpos") is None else index(f"bodies[{i}].qpos", b["qpos"], 1))
         self.target_index = index("target_index", target_index, 3)
         self.scale = float(scale)
-        for name, value in (("rot", rot), ("pos", pos), ("axis", axis), ("anchor", anchor), ("site", vec("site", site, 3))):
+        for name, value in (("rot", rot), ("pos", pos), ("anchor", anchor), ("site", vec("site", site, 3))):
             self.register_buffer(name, torch.tensor(np.asarray(value), dtype=torch.float32), persistent=False)
-        # the cross-product matrices K of the axes and K @ K (float32, as forward used them), and which fixed
-        # offsets are the identity or which anchors zero: skipping those is exact, so the features are unchanged
+        # the cross-product matrices K of the unit axes and K @ K in float32, and which fixed offsets are the
+        # identity or which anchors zero: skipping those is exact
         K = torch.zeros(len(bodies), 3, 3)
-        a = self.axis
+        a = torch.tensor(np.asarray(axis), dtype=torch.float32)
         K[:, 0, 1], K[:, 0, 2], K[:, 1, 0], K[:, 1, 2], K[:, 2, 0], K[:, 2, 1] = -a[:, 2], a[:, 1], a[:, 2], -a[:, 0], -a[:, 1], a[:, 0]
         self.register_buffer("K", K, persistent=False)
         self.register_buffer("K2", torch.stack([k @ k for k in K]), persistent=False)
@@ -108,9 +109,9 @@ class HandError(torch.nn.Module):
     def hand(self, observations: torch.Tensor) -> torch.Tensor:
         """(B, n_obs) observations -> (B, 3) hand positions r(q), m, world frame."""
         n = observations.shape[0]
-        R = torch.eye(3, dtype=observations.dtype, device=observations.device).expand(n, 3, 3)
-        p = observations.new_zeros(n, 3)
         eye = torch.eye(3, dtype=observations.dtype, device=observations.device)
+        R = eye.expand(n, 3, 3)
+        p = observations.new_zeros(n, 3)
         for i, qi in enumerate(self.qpos):
             if self._moved[i]:
                 p = p + R @ self.pos[i]
