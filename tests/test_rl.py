@@ -679,6 +679,31 @@ def test_sobol_target_set_fills_the_box_better_than_independent_draws():
         target_set(0, np.random.default_rng(0))
 
 
+def test_target_set_margin_widens_the_box_with_the_same_draws(tmp_path):
+    """target_set(margin=m): the same draws (Sobol points, or independent ones) scaled to the box widened by m on
+    every side, so some targets lie beyond the box's faces and none beyond the wider box's; margin 0 is the box
+    bit for bit. A bad margin is an error naming it, and train.guided refuses --target-margin outside [0, 0.1]
+    before it makes a run directory."""
+    from train.guided import main as guided_main
+    from wam_ofc_gym.tasks import RANDOM_TARGET_BOX, target_set
+
+    lo, hi = RANDOM_TARGET_BOX[:, 0], RANDOM_TARGET_BOX[:, 1]
+    m = 0.025
+    for design in ("sobol", "uniform"):
+        a = target_set(64, np.random.default_rng(3), design)
+        np.testing.assert_array_equal(a, target_set(64, np.random.default_rng(3), design, 0.0))
+        b = target_set(64, np.random.default_rng(3), design, m)
+        np.testing.assert_allclose((b - (lo - m)) / (hi - lo + 2 * m), (a - lo) / (hi - lo), atol=1e-12)
+        assert np.all(b >= lo - m) and np.all(b <= hi + m)
+        assert np.any((b < lo) | (b > hi)), design
+    for bad, err in ((-0.01, ValueError), (0.2, ValueError), (float("nan"), ValueError), ("0.1", TypeError)):
+        with pytest.raises(err, match="margin"):
+            target_set(8, np.random.default_rng(0), "sobol", bad)
+    with pytest.raises(ValueError, match="target_margin"):
+        guided_main(["--target-margin", "0.2", "--run-dir", str(tmp_path), "--exp-name", "bad"])
+    assert not any(tmp_path.iterdir())
+
+
 def test_train_env_trial_noise_native_equals_dummy_and_perturbs_the_start():
     """make_train_env(trial_noise=True): the native vector env and SB3's DummyVecEnv draw the same trial noise
     (same observations, rewards for the same seed and actions), the start posture is off q0 by the trial's

@@ -80,6 +80,10 @@ class Args(TrainArgs):
     """how the training targets fill the box (wam_ofc_gym.tasks.target_set): "sobol" (a scrambled Sobol set:
     fewer held-out targets far from every training target, where imitations fail) or "uniform" (independent
     draws, the recipe before)"""
+    target_margin: float = 0.0
+    """the teacher's targets fill the held-out box (wam_ofc_gym.tasks.RANDOM_TARGET_BOX) widened by this on
+    every side, m, in [0, 0.1], so that its faces, where held-out reaches fail most, lie inside the training set
+    (the --hard-targets candidates stay in the box); 0: the box itself"""
     trial_noise: bool | None = True
     """PPO's training episodes carry the evaluation's trial variation (wam_ofc_gym.rollout.trial_perturbations:
     start-posture, start-speed and joint-torque noise), as DAgger's episodes, train.select and the README's table
@@ -223,7 +227,7 @@ def make_pretrain(args: Args):
         t0 = time.time()
         reserve = args.hard_targets * max(0, args.dagger_rounds - 1)
         teacher = Teacher(spec, args.n_targets, t_rng, **where, refine=args.teacher_refine, design=args.target_design,
-                          reserve=reserve, guard=args.teacher_guard)
+                          reserve=reserve, guard=args.teacher_guard, margin=args.target_margin)
         t_plan = time.time() - t0
         costs = np.array(teacher.plan_costs)
         print(json.dumps({"teacher": {"plan_time_s": round(t_plan, 1), "plan_cost_median": round(float(np.median(costs)), 2),
@@ -325,6 +329,9 @@ def main(argv: list[str] | None = None, args: Args | None = None):
     if args.target_design not in TARGET_DESIGNS:
         raise ValueError(f"target_design must be one of {list(TARGET_DESIGNS)}, got {args.target_design!r}")
     check_float(args.finetune_gae_lambda, "finetune_gae_lambda", low=0.0, high=1.0)
+    from wam_ofc_gym.tasks import MAX_TARGET_MARGIN
+
+    check_float(args.target_margin, "target_margin", low=0.0, high=MAX_TARGET_MARGIN)
     if args.hard_targets < 0 or args.hard_candidates < max(1, args.hard_targets):
         raise ValueError(f"hard_targets must be >= 0 and hard_candidates >= max(1, hard_targets), got "
                          f"{args.hard_targets!r} and {args.hard_candidates!r}")

@@ -80,7 +80,7 @@ def pretrain_from(source: Path, args):
                 from wam_ofc_gym.tasks import target_set
 
                 rng = np.random.default_rng(args.seed)
-                targets = target_set(args.n_targets, rng, args.target_design)
+                targets = target_set(args.n_targets, rng, args.target_design, args.target_margin)
                 critic_mse = fit_critic(model.policy, spec, mean_action(model.policy), targets, rng, args)
             model.save(run / "agent_init.zip")  # PPO's starting point: the ensemble with its own critic
             spec.save(run / "agent_init.zip")

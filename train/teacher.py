@@ -50,6 +50,7 @@ class Teacher:
             (each plan is one :func:`~wam_ofc_gym.library.plan_job`; the plans are the same everywhere).
         design: how the targets fill the box, :func:`~wam_ofc_gym.tasks.target_set`: ``"sobol"`` (default, a
             scrambled Sobol set seeded from ``rng``) or ``"uniform"`` (independent draws from ``rng``).
+        margin: the box widened by this on every side, m (:func:`~wam_ofc_gym.tasks.target_set`; default 0).
         refine: refine each plan on rollouts with the plant's true Coulomb friction
             (:class:`~wam_ofc_gym.policies.ilqg.ILQGPolicy` ``refine="stiction"``; default). At 20 ms decisions
             the paper's plans leave the arm moving at the end, so they execute at about twice their planned cost;
@@ -68,7 +69,7 @@ class Teacher:
 
     def __init__(self, spec, n_targets: int, rng: np.random.Generator, *, workers: int | None = 0,
                  scheduler: str | None = None, refine: bool = True, design: str = "sobol", reserve: int = 0,
-                 guard: bool = True):
+                 guard: bool = True, margin: float = 0.0):
         from functools import partial
 
         import gymnasium as gym
@@ -103,7 +104,7 @@ class Teacher:
         self.replanned: list[dict] = []
         self.guarded: list[dict] = []
         self._offered = 0
-        self.add_targets(target_set(n_targets, rng, design))
+        self.add_targets(target_set(n_targets, rng, design, margin))
 
     def add_targets(self, targets: np.ndarray) -> None:
         """Plan ``targets`` ((n, 3) positions, m) from the nominal start q0 and add them to the teacher's set.

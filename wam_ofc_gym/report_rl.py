@@ -108,11 +108,13 @@ def agents_table(records: list[dict]) -> str:
 
 def _recipe(args: dict) -> str:
     """A guided run's recipe from its ``args.json`` (its arguments and resolved env settings; flags absent from
-    older runs take the values those runs had: 64 independently drawn targets, no hard targets, no augmented
+    older runs take the values those runs had: 64 independently drawn targets in the box, no hard targets, no augmented
     labels, no hand features, noise-free PPO episodes, GAE λ 0.95)."""
     a = args["args"]
     noisy = args.get("env", {}).get("trial_noise", False)  # the resolved value (flag or hyperparams.yml)
     text = f"{a.get('n_targets', 64)} {a.get('target_design') or 'uniform'} targets"
+    if a.get("target_margin", 0):
+        text += f" in the box widened by {a['target_margin'] * 1e3:g} mm"
     if a.get("hard_targets", 0):
         text += (f" + {a['hard_targets']} per DAgger round where the student failed "
                  f"(of {a.get('hard_candidates', 128)} fresh ones)")

@@ -11,7 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .config import check_array
+from .config import check_array, check_float
 
 #: Section IV-A position targets, m.
 POSITION_TARGETS = {
@@ -146,8 +146,12 @@ def random_positions(n: int, rng: np.random.Generator) -> np.ndarray:
 TARGET_DESIGNS = ("sobol", "uniform")
 
 
-def target_set(n: int, rng: np.random.Generator, design: str = "sobol") -> np.ndarray:
-    """(n, 3) target positions, m, in :data:`RANDOM_TARGET_BOX` for a training set.
+#: Largest ``margin`` of :func:`target_set`, m (a wider box leaves the arm's comfortable workspace).
+MAX_TARGET_MARGIN = 0.1
+
+
+def target_set(n: int, rng: np.random.Generator, design: str = "sobol", margin: float = 0.0) -> np.ndarray:
+    """(n, 3) target positions, m, in :data:`RANDOM_TARGET_BOX` (widened by ``margin``) for a training set.
 
     ``design="sobol"``: the first ``n`` points of a scrambled Sobol sequence (``scipy.stats.qmc.Sobol``,
     scrambled with a seed drawn from ``rng``), scaled to the box. They fill the box more evenly than independent
@@ -156,13 +160,24 @@ def target_set(n: int, rng: np.random.Generator, design: str = "sobol") -> np.nd
     above all) are far from every training target. A power of two keeps the sequence balanced.
     ``design="uniform"``: :func:`random_positions` (independent uniform draws, the earlier training set).
 
+    ``margin`` (m, in [0, :data:`MAX_TARGET_MARGIN`]) widens the box by that much on every side, so that
+    training targets also lie beyond the faces of the box the held-out targets are drawn from; the same draws
+    (``rng`` and the Sobol points in the unit cube) are scaled to the wider box, and ``margin=0`` gives the box
+    itself, bit for bit.
+
     Raises:
-        ValueError: ``n`` < 1, or ``design`` not one of :data:`TARGET_DESIGNS`.
+        ValueError: ``n`` < 1, ``design`` not one of :data:`TARGET_DESIGNS`, or ``margin`` outside
+            [0, :data:`MAX_TARGET_MARGIN`] (``TypeError`` when it is not a number).
     """
     if design not in TARGET_DESIGNS:
         raise ValueError(f"design must be one of {TARGET_DESIGNS}, got {design!r}")
+    margin = check_float(margin, "margin", low=0.0, high=MAX_TARGET_MARGIN, unit="m")
+    low, high = RANDOM_TARGET_BOX[:, 0] - margin, RANDOM_TARGET_BOX[:, 1] + margin
     if design == "uniform":
-        return random_positions(n, rng)
+        if margin == 0:
+            return random_positions(n, rng)
+        unit = (random_positions(n, rng) - RANDOM_TARGET_BOX[:, 0]) / (RANDOM_TARGET_BOX[:, 1] - RANDOM_TARGET_BOX[:, 0])
+        return low + unit * (high - low)
     if not isinstance(n, (int, np.integer)) or n < 1:
         raise ValueError(f"n_targets must be an integer >= 1, got {n!r}")
     import warnings
@@ -173,7 +188,7 @@ def target_set(n: int, rng: np.random.Generator, design: str = "sobol") -> np.nd
     with warnings.catch_warnings():  # scipy warns that a count other than a power of two loses the balance
         warnings.simplefilter("ignore", UserWarning)
         unit = sobol.random(int(n))
-    return RANDOM_TARGET_BOX[:, 0] + unit * (RANDOM_TARGET_BOX[:, 1] - RANDOM_TARGET_BOX[:, 0])
+    return low + unit * (high - low)
 
 
 def ypr_error(rot: np.ndarray, rot_target: np.ndarray) -> np.ndarray:
