@@ -31,7 +31,6 @@ given (or makes that env from the file), and raises ``ValueError`` on a mismatch
 from __future__ import annotations
 
 import dataclasses
-import hashlib
 import json
 import time
 from pathlib import Path
@@ -46,74 +45,11 @@ from ..problem import (InitLibrary, ReachProblem, check_multires, make_problem, 
                        use_multires)
 from ..tasks import Target
 from .base import ObsLayout, PolicyBase
+from .plan import DYNAMICS_OPTIONS, Plan, _task_key, model_fingerprint, warm_solve  # noqa: F401 (re-exported)
 from .plan_cache import PlanCache
 
 #: Version of the ``.npz`` file layout written by :meth:`ILQGPolicy.save`.
 FILE_FORMAT = 1
-
-#: Options of the internal model that :class:`ILQGPolicy` passes to :class:`~wam_ofc_gym.dynamics.MujocoDynamics`.
-DYNAMICS_OPTIONS = ("coulomb_steepness", "mass_scale", "friction", "fd_eps", "derivatives", "rollout_coulomb")
-
-
-def warm_solve(problem: ReachProblem, x: np.ndarray, xs: np.ndarray, us: np.ndarray, K: np.ndarray,
-               cfg: ILQGConfig) -> Solution:
-    """Solve ``problem`` from ``x`` (nx,) (rad, rad/s), warm-started from the law u = us + K (x − xs) rolled out
-    on the problem's rollout model (xs (N+1, nx), us (N, nu) N m, K (N, nu, nx), the problem's N steps)."""
-    _, us0 = problem.rollout_closed_loop(x, xs, us, K, np.zeros_like(us), 0.0)
-    return solve(problem, x, us0, cfg)
-
-
-@dataclasses.dataclass(frozen=True)
-class Plan:
-    """One solved reach, as executed by :class:`ILQGPolicy`.
-
-    With N plan steps of ``dt`` seconds (N = K / frame_skip):
-
-    Attributes:
-        xs: (N+1, nx) nominal states x̄_k = (q rad, q̇ rad/s).
-        us: (N, nu) nominal torques ū_k, N m (within the actuator bounds).
-        K: (N, nu, nx) feedback gains L_k = [L_P L_D]_k (N m/rad, N m s/rad); rows of controls on a bound
-            are zero.
-        x0: (nx,) the start state the plan was solved from.
-        target: the task's :class:`~wam_ofc_gym.tasks.Target`.
-        dt: plan step, s. cost: total cost v* of the plan on the internal model (the expected cost under
-            the control noise for a stochastic plan, ``ILQGPolicy(control_noise > 0)``).
-        stats: solve statistics (``iterations``, ``status``, ``converged``, ``solve_time`` s, and for a
-            multi-resolution solve ``coarse_iterations``, ``coarse_time``).
-        solution: the full :class:`~wam_ofc_gym.ilqg.Solution` (``None`` for a loaded plan).
-    """
-
-    xs: np.ndarray
-    us: np.ndarray
-    K: np.ndarray
-    x0: np.ndarray
-    target: Target
-    dt: float
-    cost: float
-    stats: dict
-    solution: Solution | None = None
-
-    @property
-    def N(self) -> int:
-        """Number of plan steps."""
-        return len(self.us)
-
-
-def _task_key(x0: np.ndarray, target: Target) -> tuple:
-    rot = None if target.rot is None else np.asarray(target.rot, dtype=float).tobytes()
-    return (np.asarray(x0, dtype=float).tobytes(), np.asarray(target.pos, dtype=float).tobytes(), rot)
-
-
-def model_fingerprint(model: mujoco.MjModel) -> str:
-    """A short hash of the model parameters a plan depends on (masses, inertias, frames, armature,
-    friction, joint and torque ranges, timestep)."""
-    h = hashlib.sha256()
-    for name in ("body_mass", "body_inertia", "body_ipos", "body_iquat", "body_pos", "body_quat", "dof_armature",
-                 "dof_damping", "dof_frictionloss", "jnt_range", "actuator_ctrlrange"):
-        h.update(np.ascontiguousarray(getattr(model, name), dtype=np.float64).round(12).tobytes())
-    h.update(np.float64(model.opt.timestep).tobytes())
-    return h.hexdigest()[:16]
-
 
 #: The stop tolerance of solves warm-started from a built initialisation library (``ILQGPolicy(init=LIB)``):
 #: 30x the solver's default. From the nearest entry the cost is within about 0.3 % of the cold optimum after
@@ -446,27 +382,7 @@ class ILQGPolicy(PolicyBase):
         if env is None:
             env = policyfile.env_for(meta, path)
         u = env.unwrapped
-        if not (hasattr(u, "cost") and hasattr(u, "obs_slices")):
-            raise ValueError(f"env must be a WamReach env, got {type(u).__name__}")
-        cost = u.cost
-        expect = {
-            "dof": int(u.model.nv),
-            "frame_skip": int(u.frame_skip),
-            "horizon": int(u.horizon),
-            "cost_weights": dataclasses.asdict(cost.weights),
-            "qd_limits": cost.qd_max.tolist(),
-            "q_limits": np.stack([cost.q_min, cost.q_max], axis=1).tolist(),
-            "model_fingerprint": model_fingerprint(u.model),
-        }
-        for name, value in expect.items():
-            if meta.get(name) != value:
-                raise ValueError(f"{str(path)!r} does not match the env: {name} is {meta.get(name)!r} in the file, "
-                                 f"{value!r} in the env")
-        has_rot = u.cost.target.rot is not None
-        if bool(meta["orientation"]) != has_rot:
-            raise ValueError(f"{str(path)!r} does not match the env: orientation task {meta['orientation']} in the file, "
-                             f"{has_rot} in the env")
-        nx, nu, N = 2 * expect["dof"], expect["dof"], expect["horizon"] // expect["frame_skip"]
+        N, nx, nu = policyfile.check_env(meta, path, env)
         x0 = np.array(meta["x0"], dtype=float)
         lo, hi = u.model.actuator_ctrlrange[:, 0], u.model.actuator_ctrlrange[:, 1]
         xs, us, K = policyfile.read_plan(path, N, nx, nu, lo, hi, x0, u.model.jnt_range)

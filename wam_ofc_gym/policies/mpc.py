@@ -44,8 +44,9 @@ from ..ilqg import ILQGConfig
 from ..problem import ReachProblem, stiction_twin
 from ..tasks import Target
 from .base import ObsLayout, PolicyBase
+from .ilqg import ILQGPolicy
+from .plan import _task_key, warm_solve
 from .plan_cache import PlanCache
-from .ilqg import ILQGPolicy, _task_key, warm_solve
 
 
 @dataclasses.dataclass(frozen=True)

@@ -20,6 +20,7 @@ from ..cost import CostWeights
 from ..envs.checks import DIVERGED_ANGLE_MARGIN, DIVERGED_SPEED
 from ..fileio import NpzReader
 from ..ilqg import ILQGConfig
+from .plan import DYNAMICS_OPTIONS, model_fingerprint
 
 #: Largest metadata string accepted, bytes.
 MAX_METADATA_BYTES = 1 << 20
@@ -70,7 +71,6 @@ def read_metadata(path) -> dict:
 def check_metadata(meta: dict, path, file_format: int = 1) -> None:
     """Check every field :meth:`ILQGPolicy.load` uses; ``PolicyFileError`` names the first bad one."""
     from .. import ENV_IDS
-    from .ilqg import DYNAMICS_OPTIONS
 
     if meta.get("format") != file_format:
         _fail(path, f"has file format {meta.get('format')!r}; this version reads {file_format}")
@@ -174,6 +174,32 @@ def env_for(meta: dict, path):
         return gym.make(env_id_for(meta), **kwargs)
     except (TypeError, ValueError) as e:
         _fail(path, f"describes an env that cannot be made ({e})")
+
+
+def check_env(meta: dict, path, env) -> tuple[int, int, int]:
+    """``(N, nx, nu)`` (plan steps, state and control sizes) of a file whose checked ``meta`` was solved for
+    ``env``'s arm, task type, frame skip, horizon, cost weights, limits and model (:func:`model_fingerprint`);
+    ``ValueError`` when ``env`` is no WamReach env, ``PolicyFileError`` naming the first field that differs."""
+    u = env.unwrapped
+    if not (hasattr(u, "cost") and hasattr(u, "obs_slices")):
+        raise ValueError(f"env must be a WamReach env, got {type(u).__name__}")
+    cost = u.cost
+    expect = {
+        "dof": int(u.model.nv),
+        "frame_skip": int(u.frame_skip),
+        "horizon": int(u.horizon),
+        "cost_weights": dataclasses.asdict(cost.weights),
+        "qd_limits": cost.qd_max.tolist(),
+        "q_limits": np.stack([cost.q_min, cost.q_max], axis=1).tolist(),
+        "model_fingerprint": model_fingerprint(u.model),
+    }
+    for name, value in expect.items():
+        if meta.get(name) != value:
+            _fail(path, f"does not match the env: {name} is {meta.get(name)!r} in the file, {value!r} in the env")
+    has_rot = cost.target.rot is not None
+    if bool(meta["orientation"]) != has_rot:
+        _fail(path, f"does not match the env: orientation task {meta['orientation']} in the file, {has_rot} in the env")
+    return expect["horizon"] // expect["frame_skip"], 2 * expect["dof"], expect["dof"]
 
 
 def read_plan(path, N: int, nx: int, nu: int, low: np.ndarray, high: np.ndarray, x0: np.ndarray, jnt_range: np.ndarray):
