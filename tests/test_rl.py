@@ -829,6 +829,40 @@ def test_teacher_guard_replaces_or_drops_plans_that_fail_in_execution():
     assert rng.random() == ref.random()
 
 
+def test_teacher_drops_a_target_whose_replan_is_still_a_poor_optimum():
+    """Teacher.add_targets with refine: a plan over REPLAN_RATIO x the batch's median is solved again directly; the
+    cheaper solve is kept when it is within the ratio, and the target dropped (recorded, ``dropped``) when both
+    solves are poor optima (a seed-1 teacher with --target-margin 0.025 had one at 35x the median). The plans
+    are stand-ins of one solved plan with other costs (``_plan_batch`` replaced), so no solve runs."""
+    import dataclasses
+
+    from train.teacher import REPLAN_RATIO, Teacher
+    from wam_ofc_gym.tasks import Target
+
+    spec = RLEnvSpec(env_id="WamReach4-v0", frame_skip=10, gravity_compensated=True, torque_limit=15.0)
+    teacher = Teacher(spec, 1, np.random.default_rng(3), workers=0, guard=False, reserve=6)
+    good = teacher.plans[0]
+    c = good.cost
+    targets = teacher.targets[0] + np.array([[0.0, 0.0, 0.0], [0.0, 0.02, 0.0], [0.0, -0.02, 0.0]])
+
+    def stand_ins(direct: float):
+        def batch(ts, policy=None, tag=""):
+            costs = [direct] if tag.startswith("direct") else [c, c, 10 * c]
+            return [dataclasses.replace(good, target=Target(pos=np.array(t)), cost=k) for t, k in zip(ts, costs)]
+        return batch
+
+    for direct, kept in ((1.5 * c, True), (1.01 * REPLAN_RATIO * c, False)):
+        before = len(teacher.targets)
+        teacher._plan_batch = stand_ins(direct)
+        teacher.add_targets(targets)
+        rec = teacher.replanned[-1]
+        assert rec["refined_cost"] == round(10 * c, 2) and rec["direct_cost"] == round(direct, 2)
+        assert rec["dropped"] is (not kept)
+        assert len(teacher.targets) == before + (3 if kept else 2)
+        assert teacher.plan_costs[-1] == (direct if kept else c)
+        assert max(teacher.plan_costs) <= REPLAN_RATIO * c
+
+
 def test_bc_scale_is_each_joints_label_std_with_a_floor():
     """--bc-normalize's per-joint scale: the std of each joint's labels, and BC_SCALE_FLOOR for a joint whose labels
     hardly vary (so its weight 1 / s^2 stays bounded)."""

@@ -13,7 +13,8 @@ from wam_ofc_gym.wrappers import unscale_action
 
 
 #: With ``refine``, a teacher plan costing more than this times the median plan is solved again directly on the
-#: stiction model (:class:`Teacher`); the cheaper of the two is kept.
+#: stiction model (:class:`Teacher`); the cheaper of the two is kept, and its target is dropped when that one is
+#: still over this ratio (both solves found a poor optimum, which would teach a poor reach).
 REPLAN_RATIO = 2.0
 
 #: The guard of :class:`Teacher`: every plan is executed at plan time on :data:`GUARD_TRIALS` episodes with the trial
@@ -111,7 +112,8 @@ class Teacher:
 
         Each plan is an independent job (the same plans serially and on any Dask cluster). With ``refine``, a
         plan costing more than :data:`REPLAN_RATIO` times the median of this batch is solved again directly on
-        the stiction model and the cheaper kept (a refinement can stall from a poor start). With ``guard``, a
+        the stiction model and the cheaper kept (a refinement can stall from a poor start); when that one still
+        costs more, its target is dropped (``replanned``'s ``dropped``). With ``guard``, a
         plan that fails in noisy execution (:data:`GUARD_RATIO`) is replaced by its other solve or its target
         dropped, so fewer than ``n`` targets may join.
         """
@@ -126,6 +128,7 @@ class Teacher:
         plans = self._plan_batch(targets.tolist(), policy=self._options, tag=f"{first}+")
         direct = {k: v for k, v in self._options.items() if k != "refine"} | {"dynamics": {"rollout_coulomb": "stiction"}}
         others: dict = {}  # i -> the other solve of target first + i, where there is one
+        n_replanned = len(self.replanned)
         if self._refine and plans:
             median = float(np.median([p.cost for p in plans]))
             redo = [i for i, p in enumerate(plans) if p.cost > REPLAN_RATIO * median]
@@ -139,9 +142,14 @@ class Teacher:
                 others[i] = p
         for plan in plans:
             install_plan(self.policy, plan)
+        keep = np.ones(len(plans), dtype=bool)
         if self._guard and plans:
             keep = self._guard_batch(targets, plans, first, others, direct)
-            targets, plans = targets[keep], [p for p, k in zip(plans, keep) if k]
+        for rec in self.replanned[n_replanned:]:
+            i = rec["target"] - first  # this batch's re-plans: dropped when the cheaper solve is still poor
+            rec["dropped"] = bool(keep[i] and plans[i].cost > REPLAN_RATIO * median)
+            keep[i] = keep[i] and not rec["dropped"]
+        targets, plans = targets[keep], [p for p, k in zip(plans, keep) if k]
         self.targets = np.concatenate([self.targets, targets])
         self.plans += plans
         self.plan_costs += [p.cost for p in plans]
