@@ -830,10 +830,11 @@ def test_teacher_guard_replaces_or_drops_plans_that_fail_in_execution():
 
 
 def test_teacher_drops_a_target_whose_replan_is_still_a_poor_optimum():
-    """Teacher.add_targets with refine: a plan over REPLAN_RATIO x the batch's median is solved again directly; the
-    cheaper solve is kept when it is within the ratio, and the target dropped (recorded, ``dropped``) when both
-    solves are poor optima (a seed-1 teacher with --target-margin 0.025 had one at 35x the median). The plans
-    are stand-ins of one solved plan with other costs (``_plan_batch`` replaced), so no solve runs."""
+    """Teacher.add_targets with refine: a plan over REPLAN_RATIO x the batch's median is solved again (for the
+    4-DoF teacher's coarse-to-fine plans, on the plan grid); the cheaper solve is kept when it is within the
+    ratio, and the target dropped (recorded, ``dropped``) when both solves are poor optima. The plans are
+    stand-ins of one solved plan with other costs (``_plan_batch`` replaced), so no solve runs; the real case is
+    test_teacher_replans_a_poor_coarse_to_fine_optimum_on_the_plan_grid."""
     import dataclasses
 
     from train.teacher import REPLAN_RATIO, Teacher
@@ -847,7 +848,7 @@ def test_teacher_drops_a_target_whose_replan_is_still_a_poor_optimum():
 
     def stand_ins(direct: float):
         def batch(ts, policy=None, tag=""):
-            costs = [direct] if tag.startswith("direct") else [c, c, 10 * c]
+            costs = [direct] if tag.startswith("fine") else [c, c, 10 * c]
             return [dataclasses.replace(good, target=Target(pos=np.array(t)), cost=k) for t, k in zip(ts, costs)]
         return batch
 
@@ -856,11 +857,30 @@ def test_teacher_drops_a_target_whose_replan_is_still_a_poor_optimum():
         teacher._plan_batch = stand_ins(direct)
         teacher.add_targets(targets)
         rec = teacher.replanned[-1]
-        assert rec["refined_cost"] == round(10 * c, 2) and rec["direct_cost"] == round(direct, 2)
+        assert rec["refined_cost"] == round(10 * c, 2) and rec["resolved_cost"] == round(direct, 2)
+        assert rec["resolve"] == "fine"  # the 4-DoF teacher's plans are coarse-to-fine
         assert rec["dropped"] is (not kept)
         assert len(teacher.targets) == before + (3 if kept else 2)
         assert teacher.plan_costs[-1] == (direct if kept else c)
         assert max(teacher.plan_costs) <= REPLAN_RATIO * c
+
+
+def test_teacher_replans_a_poor_coarse_to_fine_optimum_on_the_plan_grid():
+    """A target where the 4-DoF teacher's coarse-to-fine plan, refined, is a poor optimum (about 3500, against
+    about 83 from the plan grid: the seed-1 teacher target 12 of --target-margin 0.025; the direct solve on the
+    stiction model stalls at about 1200 there): ILQG's re-solve on the plan grid, refined, gets it back within
+    REPLAN_RATIO of the batch's median, so it is kept and the target stays."""
+    from train.teacher import REPLAN_RATIO, Teacher
+
+    spec = RLEnvSpec(env_id="WamReach4-v0", frame_skip=10, gravity_compensated=True, torque_limit=15.0)
+    teacher = Teacher(spec, 1, np.random.default_rng(3), workers=0, guard=False, reserve=3)
+    hard = [0.41910109, -0.01379927, 0.18437503]
+    teacher.add_targets(np.array([teacher.targets[0] + [0.0, 0.03, 0.0], teacher.targets[0] - [0.0, 0.03, 0.0], hard]))
+    (rec,) = teacher.replanned  # the median is one of the two ordinary targets' plans
+    assert rec["target"] == 3 and rec["resolve"] == "fine" and not rec["dropped"], rec
+    median = np.median(teacher.plan_costs[1:3] + [rec["refined_cost"]])
+    assert rec["refined_cost"] > 10 * REPLAN_RATIO * median, rec
+    assert len(teacher.targets) == 4 and round(teacher.plan_costs[-1], 2) == rec["resolved_cost"] < 1.2 * median
 
 
 def test_bc_scale_is_each_joints_label_std_with_a_floor():

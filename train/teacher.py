@@ -12,9 +12,10 @@ from wam_ofc_gym.config import check_float
 from wam_ofc_gym.wrappers import unscale_action
 
 
-#: With ``refine``, a teacher plan costing more than this times the median plan is solved again directly on the
-#: stiction model (:class:`Teacher`); the cheaper of the two is kept, and its target is dropped when that one is
-#: still over this ratio (both solves found a poor optimum, which would teach a poor reach).
+#: With ``refine``, a teacher plan costing more than this times the median plan is solved again (:class:`Teacher`:
+#: a coarse-to-fine plan on the plan grid from gravity, then refined; any other directly on the stiction model);
+#: the cheaper of the two is kept, and its target is dropped when that one is still over this ratio (both solves
+#: found a poor optimum, which would teach a poor reach).
 REPLAN_RATIO = 2.0
 
 #: The guard of :class:`Teacher`: every plan is executed at plan time on :data:`GUARD_TRIALS` episodes with the trial
@@ -111,9 +112,9 @@ class Teacher:
         """Plan ``targets`` ((n, 3) positions, m) from the nominal start q0 and add them to the teacher's set.
 
         Each plan is an independent job (the same plans serially and on any Dask cluster). With ``refine``, a
-        plan costing more than :data:`REPLAN_RATIO` times the median of this batch is solved again directly on
-        the stiction model and the cheaper kept (a refinement can stall from a poor start); when that one still
-        costs more, its target is dropped (``replanned``'s ``dropped``). With ``guard``, a
+        plan costing more than :data:`REPLAN_RATIO` times the median of this batch is solved again
+        (:data:`REPLAN_RATIO`; ``replanned``'s ``resolve``) and the cheaper kept (a refinement can stall from a
+        poor start); when that one still costs more, its target is dropped (``replanned``'s ``dropped``). With ``guard``, a
         plan that fails in noisy execution (:data:`GUARD_RATIO`) is replaced by its other solve or its target
         dropped, so fewer than ``n`` targets may join.
         """
@@ -132,11 +133,16 @@ class Teacher:
         if self._refine and plans:
             median = float(np.median([p.cost for p in plans]))
             redo = [i for i, p in enumerate(plans) if p.cost > REPLAN_RATIO * median]
-            alt = self._plan_batch([targets[i].tolist() for i in redo], policy=direct,
-                                   tag=f"direct-{first}+") if redo else []
+            # coarse-to-fine plans: again on the plan grid from gravity, then refined (a 40 ms start can lead the
+            # fine solve and its refinement to a poor optimum; the direct solve on the stiction model can stall
+            # there too); else directly on the stiction model
+            fine = {k: v for k, v in self._options.items() if k not in ("multires", "coarse_dt")}
+            again, how = (fine, "fine") if self._options.get("multires") else (direct, "direct")
+            alt = self._plan_batch([targets[i].tolist() for i in redo], policy=again,
+                                   tag=f"{how}-{first}+") if redo else []
             for i, p in zip(redo, alt):
                 self.replanned.append({"target": first + i, "refined_cost": round(plans[i].cost, 2),
-                                       "direct_cost": round(p.cost, 2)})
+                                       "resolve": how, "resolved_cost": round(p.cost, 2)})
                 if p.cost < plans[i].cost:
                     plans[i], p = p, plans[i]
                 others[i] = p
