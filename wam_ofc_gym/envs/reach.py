@@ -276,6 +276,28 @@ class WamReachEnv(MujocoEnv, utils.EzPickle):
             visual_options=rk["visual_options"],
         )
         conventions.check_camera(self.model, rk["camera_id"], rk["camera_name"])
+        self._find_model_ids(dof)
+        m = self.model
+        self._q0_default = self._check_q0(self.arm.q0 if q0 is None else q0)
+        self.init_qpos, self.init_qvel = self._q0_default.copy(), np.zeros(m.nv)  # MujocoEnv's: the state at rest at q0
+        self._target_spec = ("front" if orientation else "center") if target is None else target
+        self._vlim = vlim
+        first = self._resolve(self._target_spec, np.random.default_rng(0))  # validates the kwarg now
+        self._layout_observation(orientation)
+        self.target = None
+        # a steppable state before the first reset: q0 at rest, the default task and perturbations
+        pert = self._default_perturbations
+        stds = pert.stds(m.nv)
+        checks.check_qvel_noise(stds[2], vlim)
+        self._start(episode.Episode(first, pert, stds[0], checks.pulse_bodies(m, pert.force_pulses), self._q0_default,
+                             self._q0_default.copy(), np.zeros(m.nv)))
+        self._step_constants = stepping.StepConstants(self.cost)  # the same for every task of this env
+        self._bind_step()
+
+    # ------------------------------------------------------------------ set-up helpers
+    def _find_model_ids(self, dof: int) -> None:
+        """The ids of the hand site, the target and obstacle mocap bodies, the obstacle geom and the links, and
+        the arm's reach bound ``self.reach`` (m)."""
         m = self.model
         self._site = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, "ee")
         self._target_mocap = m.body_mocapid[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "target")]
@@ -286,11 +308,12 @@ class WamReachEnv(MujocoEnv, utils.EzPickle):
         # reach bound: the sum of the joint-frame offsets along the chain plus the tool offset
         chain = [m.body(f"link{i}").pos for i in range(1, dof + 1)] + [m.site_pos[self._site]]
         self.reach = float(sum(np.linalg.norm(p) for p in chain))
-        self._q0_default = self._check_q0(self.arm.q0 if q0 is None else q0)
-        self.init_qpos, self.init_qvel = self._q0_default.copy(), np.zeros(m.nv)  # MujocoEnv's: the state at rest at q0
-        self._target_spec = ("front" if orientation else "center") if target is None else target
-        self._vlim = vlim
-        first = self._resolve(self._target_spec, np.random.default_rng(0))  # validates the kwarg now
+
+    def _layout_observation(self, orientation: bool) -> None:
+        """The observation's layout (``observation_structure``, ``obs_slices``, ``observation_space``) and its
+        plausibility bounds; the views of MuJoCo's warning counters and state, the control bounds and the buffers
+        of the lean step (envs/stepping.py); the motors' joints and gears (for the control noise)."""
+        m = self.model
         self.observation_structure = {
             "qpos": m.nq, "qvel": m.nv, "target_pos": 3, "target_rot": 9 if orientation else 0, "phase": 1,
         }
@@ -315,17 +338,7 @@ class WamReachEnv(MujocoEnv, utils.EzPickle):
         # joint-space image of an actuator torque (motor i drives one joint with gear g_i): for the control noise
         self._motor_dof = m.jnt_dofadr[m.actuator_trnid[:, 0]].copy()
         self._motor_gear = m.actuator_gear[:, 0].copy()
-        self.target = None
-        # a steppable state before the first reset: q0 at rest, the default task and perturbations
-        pert = self._default_perturbations
-        stds = pert.stds(m.nv)
-        checks.check_qvel_noise(stds[2], vlim)
-        self._start(episode.Episode(first, pert, stds[0], checks.pulse_bodies(m, pert.force_pulses), self._q0_default,
-                             self._q0_default.copy(), np.zeros(m.nv)))
-        self._step_constants = stepping.StepConstants(self.cost)  # the same for every task of this env
-        self._bind_step()
 
-    # ------------------------------------------------------------------ set-up helpers
     def _initialize_simulation(self):
         options = dict(armature=self._armature, friction=self._friction, offscreen_size=(self.width, self.height))
         if self._xml_file is None:
