@@ -16,7 +16,7 @@ stiction) and its joint stops, no arctan term. It is not smooth; it serves as th
 :class:`~wam_ofc_gym.problem.ReachProblem` whose derivatives come from the eq. 10 model
 (:func:`~wam_ofc_gym.problem.stiction_twin`).
 
-Implementation: a robot-only copy of the model (``load_model(dof, scene=False, friction=False)``) with
+Implementation: a robot-only copy of the model (:func:`~wam_ofc_gym.internal_model.internal_model`) with
 ``dof_damping = B`` (MuJoCo's Euler integrator treats damping implicitly, as it does in the plant) and the
 arctan Coulomb term applied as ``qfrc_applied = -b_c (2/pi) arctan(s q_dot)``, recomputed before every
 ``mj_step``. The class owns its ``MjData`` and never touches the env's.
@@ -55,7 +55,7 @@ import mujoco
 import numpy as np
 
 from . import fd_linearize, native
-from .model import load_model
+from .internal_model import internal_model
 from .sim_native import (  # noqa: F401  (re-exported: the tests read dynamics._KERNELS)
     _FRICTION_EXPLICIT,
     _FRICTION_IMPLICIT,
@@ -185,45 +185,9 @@ class MujocoDynamics:
             raise ValueError(f"coulomb_model must be 'arctan' or 'stiction', got {coulomb_model!r}")
         if coulomb_model == "stiction" and derivatives == "pinocchio":
             raise ValueError("derivatives='pinocchio' needs coulomb_model='arctan' (Pinocchio has no stiction model)")
-        dof = model.nv
-        gear_ok = np.allclose(model.actuator_gear[:, 0], 1.0) and np.allclose(model.actuator_gear[:, 1:], 0.0)
-        if not gear_ok or not np.array_equal(model.jnt_dofadr[model.actuator_trnid[:, 0]], np.arange(dof)):
-            raise ValueError("model's actuators must be unit-gear motors, actuator i on dof i (the WAM MJCF)")
-        m = load_model(dof, scene=False, armature=True, friction=False)
-        # rigid-body parameters of the plant, matched by name
-        for b in range(1, m.nbody):
-            name = m.body(b).name
-            src = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, name)
-            if src < 0:
-                raise ValueError(f"model has no body {name!r}: not a WAM model of this package")
-            m.body_mass[b] = model.body_mass[src] * mass_scale
-            m.body_inertia[b] = model.body_inertia[src] * mass_scale
-            m.body_ipos[b] = model.body_ipos[src]
-            m.body_iquat[b] = model.body_iquat[src]
-        viscous = np.zeros(dof)
-        coulomb = np.zeros(dof)
-        for j in range(m.njnt):
-            src = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, m.joint(j).name)
-            if src < 0:
-                raise ValueError(f"model has no joint {m.joint(j).name!r}: not a WAM model of this package")
-            sd, dd = model.jnt_dofadr[src], m.jnt_dofadr[j]
-            m.dof_armature[dd] = model.dof_armature[sd]
-            viscous[dd] = model.dof_damping[sd]
-            coulomb[dd] = model.dof_frictionloss[sd]
-        if not friction:
-            viscous[:] = 0.0
-            coulomb[:] = 0.0
-        m.dof_damping[:] = viscous
-        m.dof_frictionloss[:] = coulomb if coulomb_model == "stiction" else 0.0
-        m.actuator_ctrlrange[:] = model.actuator_ctrlrange
-        m.opt.timestep = dt
-        if coulomb_model == "stiction":
-            # MuJoCo's constraint solver models the friction; no contacts, and joint stops only on request
-            m.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_CONTACT)
-            if not joint_limits:
-                m.jnt_limited[:] = 0
-        elif not joint_limits:
-            m.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_CONSTRAINT)
+        m, viscous, coulomb = internal_model(model, dt=dt, mass_scale=mass_scale, friction=friction,
+                                             joint_limits=joint_limits, coulomb_model=coulomb_model)
+        dof = m.nv
         self.source_model = model
         self.model = m
         self.data = mujoco.MjData(m)
