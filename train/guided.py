@@ -80,10 +80,11 @@ class Args(TrainArgs):
     """how the training targets fill the box (wam_ofc_gym.tasks.target_set): "sobol" (a scrambled Sobol set:
     fewer held-out targets far from every training target, where imitations fail) or "uniform" (independent
     draws, the recipe before)"""
-    target_margin: float = 0.0
+    target_margin: float | None = None
     """the teacher's targets fill the held-out box (wam_ofc_gym.tasks.RANDOM_TARGET_BOX) widened by this on
     every side, m, in [0, 0.1], so that its faces, where held-out reaches fail most, lie inside the training set
-    (the --hard-targets candidates stay in the box); 0: the box itself"""
+    (the --hard-targets candidates stay in the box); 0: the box itself, the recipe before; unset: the env's
+    entry of :data:`ENV_DEFAULTS` (0.025 on the 4-DoF arm, 0 on the 7-DoF arm), and 0 with --init-from"""
     trial_noise: bool | None = True
     """PPO's training episodes carry the evaluation's trial variation (wam_ofc_gym.rollout.trial_perturbations:
     start-posture, start-speed and joint-torque noise), as DAgger's episodes, train.select and the README's table
@@ -135,9 +136,11 @@ class Args(TrainArgs):
     """give the policy and value networks time-to-go features exp(-(1 - phase) T / tau) beside the observation
     (:class:`~wam_ofc_gym.policies.features.TimeToGoFeatures`), so that the imitation can make the teacher's
     sharp stop in the last decisions"""
-    hand_features: bool = False
-    """also give them the hand's offset from the target, (r(q) - r_tar) / 0.1 m, by forward kinematics inside the
-    network (:class:`~wam_ofc_gym.policies.features.HandError`); needs --time-features"""
+    hand_features: bool | None = None
+    """also give them the hand's offset from the target, (r(q) - r_tar) / 0.1 m, by forward kinematics inside
+    the network (:class:`~wam_ofc_gym.policies.features.HandError`); needs --time-features; unset: the env's
+    entry of :data:`ENV_DEFAULTS` (on for the 4-DoF arm, off for the 7-DoF arm), off with --no-time-features,
+    and with --init-from the source network's own"""
     activation: str = "relu"
     """hidden-layer activation of the policy and value networks: "relu" (fits the teacher's reaches more
     closely than tanh) or "tanh" (SB3's default, what train/ppo.py uses)"""
@@ -181,8 +184,10 @@ class Args(TrainArgs):
 #: its ``agents/guided_wam7_s1.train.json`` before commit de898b8 replaced the agent). ``bc_normalize`` is off on both:
 #: on the 7-DoF arm it lowered seed 1's held-out mean but raised its median and paper-target costs
 #: (``reference/rl/wam7_norm/``).
-ENV_DEFAULTS = {"WamReach4-v0": {"total_timesteps": 1200000, "augment": 0, "bc_normalize": False},
-                "WamReach7-v0": {"total_timesteps": 0, "augment": 2, "bc_normalize": False}}
+ENV_DEFAULTS = {"WamReach4-v0": {"total_timesteps": 1200000, "augment": 0, "bc_normalize": False,
+                                 "hand_features": True, "target_margin": 0.025},
+                "WamReach7-v0": {"total_timesteps": 0, "augment": 2, "bc_normalize": False,
+                                 "hand_features": False, "target_margin": 0.0}}
 
 #: ``--finetune-kl-coef`` of a run fine-tuned from an ensemble. Measured from the shipped 4-DoF ensembles with
 #: their own PPO seeds (``reference/rl/ensftkl/`` against plain PPO's ``reference/rl/ensft/``): β = 0.1 lowered the
@@ -195,9 +200,17 @@ ENSEMBLE_KL_COEF = 0.1
 
 
 def resolve_env_defaults(args: Args) -> Args:
-    """``args`` with its unset ``total_timesteps`` / ``augment`` taken from :data:`ENV_DEFAULTS` (an env without
-    an entry gets the 4-DoF arm's); negative values are a ``ValueError``."""
-    defaults = ENV_DEFAULTS.get(args.env_id, ENV_DEFAULTS["WamReach4-v0"])
+    """``args`` with its unset values taken from :data:`ENV_DEFAULTS` (an env without an entry gets the 4-DoF
+    arm's), except that an unset ``hand_features`` is off without the time features and is the source network's
+    with ``init_from``, where an unset ``target_margin`` is 0 (the recipe of the runs it starts from); negative
+    ``total_timesteps`` / ``augment`` are a ``ValueError``."""
+    defaults = dict(ENV_DEFAULTS.get(args.env_id, ENV_DEFAULTS["WamReach4-v0"]))
+    if not args.time_features:
+        defaults["hand_features"] = False
+    if args.init_from is not None:
+        from train.init_from import source_has_hand
+
+        defaults.update(hand_features=source_has_hand(Path(args.init_from)), target_margin=0.0)
     out = dataclasses.replace(args, **{k: v for k, v in defaults.items() if getattr(args, k) is None})
     for name in ("total_timesteps", "augment"):
         if getattr(out, name) < 0:

@@ -33,6 +33,22 @@ def init_policy_kwargs(source: Path, default: dict | None) -> dict | None:
     return kwargs if is_ensemble(kwargs) else default
 
 
+def source_has_hand(source: Path) -> bool:
+    """Whether ``--init-from``'s agent (a run directory's ``agent_init.zip`` or an agent ``.zip``; read without
+    unpickling) has the hand's offset among its features (``False`` for a missing file: :func:`pretrain_from`
+    names the argument)."""
+    from stable_baselines3 import PPO
+
+    from wam_ofc_gym.policies import sb3_zip
+
+    path = agent_file(source)
+    if not path.is_file():
+        return False
+    fx = (sb3_zip.custom_objects(sb3_zip.read_data(path), PPO, path).get("policy_kwargs") or {}).get(
+        "features_extractor_kwargs") or {}
+    return (fx.get("time_features") or fx).get("hand") is not None
+
+
 def is_ensemble(policy_kwargs: dict | None) -> bool:
     """True when ``policy_kwargs`` (SB3's) name an :class:`~wam_ofc_gym.policies.features.EnsembleFeatures`
     extractor, i.e. a ``train.ensemble`` network."""
