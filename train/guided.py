@@ -9,12 +9,14 @@ Koltun, ICML 2013):
 
 1. **Teacher.** ``--n-targets`` targets spread over the goal-conditioned training box
    (:data:`~wam_ofc_gym.tasks.RANDOM_TARGET_BOX`, never the paper's targets on purpose; a scrambled Sobol set,
-   ``--target-design``), one
+   ``--target-design``; on the 4-DoF arm by default over the box widened by ``--target-margin`` 25 mm on every
+   side, so that its faces lie inside the set), one
    :class:`~wam_ofc_gym.policies.ilqg.ILQGPolicy` plan each, solved on the agent's own decision grid
    (``frame_skip``), so its u = ū_k + L_k (x − x̄_k) is a torque the agent can express, and refined on
    rollouts with the plant's stiction (``ILQGPolicy(refine="stiction")``: on that coarse grid the paper's own
    plan leaves the arm moving at the end; a plan still costing more than ``REPLAN_RATIO`` times the median
-   is solved again directly on that model, and the cheaper kept). The guard (``--teacher-guard``, default)
+   is solved again, and the cheaper kept, its target dropped if that one is as poor:
+   :data:`~train.teacher.REPLAN_RATIO`). The guard (``--teacher-guard``, default)
    executes each plan on noisy trials through the agent's box and replaces or drops one that fails there
    (:data:`~train.teacher.GUARD_RATIO`). Each plan is an independent job
    (:func:`wam_ofc_gym.library.plan_targets`), run serially or on Dask (``--workers`` / ``--scheduler``) with
@@ -183,7 +185,11 @@ class Args(TrainArgs):
 #: from a 7-DoF imitation raised it (the earlier ``guided_wam7_s1`` run: 18869 at the imitation, 122328 at 400k, in
 #: its ``agents/guided_wam7_s1.train.json`` before commit de898b8 replaced the agent). ``bc_normalize`` is off on both:
 #: on the 7-DoF arm it lowered seed 1's held-out mean but raised its median and paper-target costs
-#: (``reference/rl/wam7_norm/``).
+#: (``reference/rl/wam7_norm/``). ``hand_features`` and ``target_margin`` (25 mm) on the 4-DoF arm: with both, seeds 1-3
+#: are within 1.2x of ILQG on the paper's targets and have lower held-out means than every other recipe
+#: (``reference/rl/recipe_ablation/`` ``margin``, the shipped ``guidedmargin_wam4_sN``); the offset alone (``hand``) met
+#: the first and not the second. Both off on the 7-DoF arm: the offset did not stop its students diverging, and the
+#: margin was not tried there.
 ENV_DEFAULTS = {"WamReach4-v0": {"total_timesteps": 1200000, "augment": 0, "bc_normalize": False,
                                  "hand_features": True, "target_margin": 0.025},
                 "WamReach7-v0": {"total_timesteps": 0, "augment": 2, "bc_normalize": False,
