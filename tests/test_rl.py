@@ -2,6 +2,7 @@
 
 import json
 import warnings
+from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
@@ -702,6 +703,27 @@ def test_target_set_margin_widens_the_box_with_the_same_draws(tmp_path):
     with pytest.raises(ValueError, match="target_margin"):
         guided_main(["--target-margin", "0.2", "--run-dir", str(tmp_path), "--exp-name", "bad"])
     assert not any(tmp_path.iterdir())
+
+
+def test_guided_defaults_per_env_hand_and_margin():
+    """train.guided's unset --hand-features / --target-margin: on for the 4-DoF arm (25 mm), off for the 7-DoF arm;
+    the hand is off without the time features; with --init-from the source network's features decide the hand
+    (a shipped agent without it, one with it, an ensemble) and the margin is 0; explicit flags win."""
+    from train.guided import Args, resolve_env_defaults
+
+    def resolved(*argv):
+        a = resolve_env_defaults(parse_args(Args, list(argv)))
+        return a.hand_features, a.target_margin
+
+    agents = Path(__file__).resolve().parents[1] / "agents"
+    assert resolved() == (True, 0.025)
+    assert resolved("--env-id", "WamReach7-v0") == (False, 0.0)
+    assert resolved("--no-time-features") == (False, 0.025)
+    assert resolved("--init-from", str(agents / "guided_wam4_s1.zip")) == (False, 0.0)
+    assert resolved("--init-from", str(agents / "guidedhand_wam4_s1.zip")) == (True, 0.0)
+    assert resolved("--init-from", str(agents / "ensemble_wam4_s1.zip")) == (False, 0.0)
+    assert resolved("--no-hand-features", "--target-margin", "0") == (False, 0.0)
+    assert resolved("--env-id", "WamReach7-v0", "--hand-features", "--target-margin", "0.01") == (True, 0.01)
 
 
 def test_train_env_trial_noise_native_equals_dummy_and_perturbs_the_start():
