@@ -114,9 +114,9 @@ class Teacher:
         Each plan is an independent job (the same plans serially and on any Dask cluster). With ``refine``, a
         plan costing more than :data:`REPLAN_RATIO` times the median of this batch is solved again
         (:data:`REPLAN_RATIO`; ``replanned``'s ``resolve``) and the cheaper kept (a refinement can stall from a
-        poor start); when that one still costs more, its target is dropped (``replanned``'s ``dropped``). With ``guard``, a
-        plan that fails in noisy execution (:data:`GUARD_RATIO`) is replaced by its other solve or its target
-        dropped, so fewer than ``n`` targets may join.
+        poor start); when that one still costs more, its target is dropped (``replanned``'s ``dropped``). With
+        ``guard``, a plan that fails in noisy execution (:data:`GUARD_RATIO`) is replaced by its other solve or
+        its target dropped, so fewer than ``n`` targets may join.
         """
         from wam_ofc_gym.library import install_plan
 

@@ -176,7 +176,8 @@ def target_set(n: int, rng: np.random.Generator, design: str = "sobol", margin: 
     if design == "uniform":
         if margin == 0:
             return random_positions(n, rng)
-        unit = (random_positions(n, rng) - RANDOM_TARGET_BOX[:, 0]) / (RANDOM_TARGET_BOX[:, 1] - RANDOM_TARGET_BOX[:, 0])
+        box = RANDOM_TARGET_BOX
+        unit = (random_positions(n, rng) - box[:, 0]) / (box[:, 1] - box[:, 0])
         return low + unit * (high - low)
     if not isinstance(n, (int, np.integer)) or n < 1:
         raise ValueError(f"n_targets must be an integer >= 1, got {n!r}")
