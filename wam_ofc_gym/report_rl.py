@@ -266,7 +266,7 @@ RL_RUN_DIRS = (Path("rl") / "wam7_guard", Path("rl") / "wam7_box", Path("rl") / 
                Path("rl") / "scratch_bc", Path("rl") / "scratch_bcan", Path("rl") / "ensft",
                Path("rl") / "scratch_1pass", Path("rl") / "ensftkl", Path("rl") / "ensft2",
                Path("rl") / "scratch_noshape", Path("rl") / "scratch_anneal", Path("rl") / "scratch_hold",
-               Path("rl") / "scratch_tl12", Path("rl") / "scratch_box6")
+               Path("rl") / "scratch_tl12", Path("rl") / "scratch_box6", Path("rl") / "wam7_margin")
 
 _ENV_TASK = {"WamReach4-v0": "wam4", "WamReach7-v0": "wam7"}
 
