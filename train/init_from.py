@@ -16,36 +16,33 @@ def agent_file(source: Path) -> Path:
     return source / "agent_init.zip" if source.is_dir() else source
 
 
-def init_policy_kwargs(source: Path, default: dict | None) -> dict | None:
-    """The policy kwargs of ``--init-from``'s agent when it is an ensemble (``train.ensemble``: an
-    :class:`~wam_ofc_gym.policies.features.EnsembleFeatures` extractor, ``net_arch`` empty), read without
-    unpickling; else ``default`` (the source must then have this run's network: ``set_parameters`` checks).
-    ``source``: a run directory (its ``agent_init.zip``) or an agent ``.zip``; a missing one gives ``default``
-    (:func:`pretrain_from` names the argument)."""
+def source_policy_kwargs(source: Path) -> dict | None:
+    """The SB3 policy kwargs of ``--init-from``'s agent, read without unpickling (``{}`` when it saved none);
+    ``None`` for a missing file (:func:`pretrain_from` names the argument). ``source``: a run directory (its
+    ``agent_init.zip``) or an agent ``.zip``."""
     from stable_baselines3 import PPO
 
     from wam_ofc_gym.policies import sb3_zip
 
     path = agent_file(source)
     if not path.is_file():
-        return default
-    kwargs = sb3_zip.custom_objects(sb3_zip.read_data(path), PPO, path).get("policy_kwargs") or {}
+        return None
+    return sb3_zip.custom_objects(sb3_zip.read_data(path), PPO, path).get("policy_kwargs") or {}
+
+
+def init_policy_kwargs(source: Path, default: dict | None) -> dict | None:
+    """The policy kwargs of ``--init-from``'s agent (:func:`source_policy_kwargs`) when it is an ensemble
+    (``train.ensemble``: an :class:`~wam_ofc_gym.policies.features.EnsembleFeatures` extractor, ``net_arch``
+    empty); else, or for a missing file, ``default`` (the source must then have this run's network:
+    ``set_parameters`` checks)."""
+    kwargs = source_policy_kwargs(source)
     return kwargs if is_ensemble(kwargs) else default
 
 
 def source_has_hand(source: Path) -> bool:
-    """Whether ``--init-from``'s agent (a run directory's ``agent_init.zip`` or an agent ``.zip``; read without
-    unpickling) has the hand's offset among its features (``False`` for a missing file: :func:`pretrain_from`
-    names the argument)."""
-    from stable_baselines3 import PPO
-
-    from wam_ofc_gym.policies import sb3_zip
-
-    path = agent_file(source)
-    if not path.is_file():
-        return False
-    fx = (sb3_zip.custom_objects(sb3_zip.read_data(path), PPO, path).get("policy_kwargs") or {}).get(
-        "features_extractor_kwargs") or {}
+    """Whether ``--init-from``'s agent (:func:`source_policy_kwargs`) has the hand's offset among its features, in
+    its own time-to-go features or an ensemble's (``False`` for a missing file)."""
+    fx = (source_policy_kwargs(source) or {}).get("features_extractor_kwargs") or {}
     return (fx.get("time_features") or fx).get("hand") is not None
 
 
