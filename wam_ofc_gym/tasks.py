@@ -158,7 +158,7 @@ def target_set(n: int, rng: np.random.Generator, design: str = "sobol", margin: 
     draws: for 64 targets the 95th percentile of the distance from a point of the box to its nearest target is
     about 74 mm against 91 mm, the largest about 113 mm against 152 mm, so fewer points of the box (its corners
     above all) are far from every training target. A power of two keeps the sequence balanced.
-    ``design="uniform"``: :func:`random_positions` (independent uniform draws, the earlier training set).
+    ``design="uniform"``: independent uniform draws, those of :func:`random_positions` (the earlier training set).
 
     ``margin`` (m, in [0, :data:`MAX_TARGET_MARGIN`]) widens the box by that much on every side, so that
     training targets also lie beyond the faces of the box the held-out targets are drawn from; the same draws
@@ -172,15 +172,11 @@ def target_set(n: int, rng: np.random.Generator, design: str = "sobol", margin: 
     if design not in TARGET_DESIGNS:
         raise ValueError(f"design must be one of {TARGET_DESIGNS}, got {design!r}")
     margin = check_float(margin, "margin", low=0.0, high=MAX_TARGET_MARGIN, unit="m")
-    low, high = RANDOM_TARGET_BOX[:, 0] - margin, RANDOM_TARGET_BOX[:, 1] + margin
-    if design == "uniform":
-        if margin == 0:
-            return random_positions(n, rng)
-        box = RANDOM_TARGET_BOX
-        unit = (random_positions(n, rng) - box[:, 0]) / (box[:, 1] - box[:, 0])
-        return low + unit * (high - low)
     if not isinstance(n, (int, np.integer)) or n < 1:
         raise ValueError(f"n_targets must be an integer >= 1, got {n!r}")
+    low, high = RANDOM_TARGET_BOX[:, 0] - margin, RANDOM_TARGET_BOX[:, 1] + margin
+    if design == "uniform":  # with margin 0 exactly random_positions' draws (one (3,) draw per target, in order)
+        return rng.uniform(low, high, size=(int(n), 3))
     import warnings
 
     from scipy.stats import qmc
