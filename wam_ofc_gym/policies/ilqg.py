@@ -312,27 +312,21 @@ class ILQGPolicy(PolicyBase):
     def metadata(self) -> dict:
         """The JSON metadata :meth:`save` writes (and :meth:`load` checks) for the current plan."""
         from .. import __version__
+        from .policyfile import env_fields
 
         u = self.env.unwrapped
         plan = self.plan
-        cost = u.cost
         return {
             "format": FILE_FORMAT,
             "kind": "wam_ofc_gym.ILQGPolicy",
             "env_id": None if u.spec is None else u.spec.id,
-            "dof": int(u.model.nv),
+            **env_fields(self.env),
             "orientation": plan.target.rot is not None,
-            "frame_skip": self.frame_skip,
-            "horizon": self.horizon,
             "plan_dt": self.plan_dt,
             "target_pos": plan.target.pos.tolist(),
             "target_rot": None if plan.target.rot is None else np.asarray(plan.target.rot).tolist(),
             "target_name": getattr(plan.target, "name", None),
             "x0": plan.x0.tolist(),
-            "cost_weights": dataclasses.asdict(cost.weights),
-            "q_limits": np.stack([cost.q_min, cost.q_max], axis=1).tolist(),
-            "qd_limits": cost.qd_max.tolist(),
-            "model_fingerprint": model_fingerprint(u.model),
             "dynamics": self.dynamics_options,
             "feedback": self.feedback,
             "solver": dataclasses.asdict(self.config),

@@ -176,15 +176,14 @@ def env_for(meta: dict, path):
         _fail(path, f"describes an env that cannot be made ({e})")
 
 
-def check_env(meta: dict, path, env) -> tuple[int, int, int]:
-    """``(N, nx, nu)`` (plan steps, state and control sizes) of a file whose checked ``meta`` was solved for
-    ``env``'s arm, task type, frame skip, horizon, cost weights, limits and model (:func:`model_fingerprint`);
-    ``ValueError`` when ``env`` is no WamReach env, ``PolicyFileError`` naming the first field that differs."""
+def env_fields(env) -> dict:
+    """The metadata fields of a plan file that describe the (WamReach) ``env`` it was solved for: its arm
+    (``dof``), ``frame_skip``, ``horizon``, cost weights, joint-angle and speed limits and model fingerprint
+    (:func:`model_fingerprint`); :meth:`~wam_ofc_gym.policies.ilqg.ILQGPolicy.save` writes them and
+    :func:`check_env` compares them."""
     u = env.unwrapped
-    if not (hasattr(u, "cost") and hasattr(u, "obs_slices")):
-        raise ValueError(f"env must be a WamReach env, got {type(u).__name__}")
     cost = u.cost
-    expect = {
+    return {
         "dof": int(u.model.nv),
         "frame_skip": int(u.frame_skip),
         "horizon": int(u.horizon),
@@ -193,10 +192,20 @@ def check_env(meta: dict, path, env) -> tuple[int, int, int]:
         "q_limits": np.stack([cost.q_min, cost.q_max], axis=1).tolist(),
         "model_fingerprint": model_fingerprint(u.model),
     }
+
+
+def check_env(meta: dict, path, env) -> tuple[int, int, int]:
+    """``(N, nx, nu)`` (plan steps, state and control sizes) of a file whose checked ``meta`` was solved for
+    ``env`` (:func:`env_fields`, and the task type); ``ValueError`` when ``env`` is no WamReach env,
+    ``PolicyFileError`` naming the first field that differs."""
+    u = env.unwrapped
+    if not (hasattr(u, "cost") and hasattr(u, "obs_slices")):
+        raise ValueError(f"env must be a WamReach env, got {type(u).__name__}")
+    expect = env_fields(env)
     for name, value in expect.items():
         if meta.get(name) != value:
             _fail(path, f"does not match the env: {name} is {meta.get(name)!r} in the file, {value!r} in the env")
-    has_rot = cost.target.rot is not None
+    has_rot = u.cost.target.rot is not None
     if bool(meta["orientation"]) != has_rot:
         _fail(path, f"does not match the env: orientation task {meta['orientation']} in the file, {has_rot} in the env")
     return expect["horizon"] // expect["frame_skip"], 2 * expect["dof"], expect["dof"]
